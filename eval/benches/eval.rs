@@ -1,0 +1,8 @@
+//! Criterion benchmarks of `eval` (one bench binary; one module per area).
+#![allow(missing_docs)]
+use criterion::{criterion_group, criterion_main, Criterion};
+
+fn placeholder(_c: &mut Criterion) {}
+
+criterion_group!(benches, placeholder);
+criterion_main!(benches);

@@ -1,0 +1,8 @@
+//! # eval — simulator, worlds, exploration runs, baselines and reports
+//!
+//! (Crate documentation with the math and a runnable example is written with the modules.)
+
+pub mod explore;
+pub mod plot;
+pub mod sim;
+pub mod world;

@@ -1,0 +1,1 @@
+//! Integration tests of `eval` (one binary; one submodule per area).

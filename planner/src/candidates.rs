@@ -1,0 +1,1 @@
+//! `candidates` (being written).

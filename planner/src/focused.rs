@@ -1,0 +1,1 @@
+//! `focused` (being written).

@@ -1,0 +1,11 @@
+//! # planner — next-best-view planning over a qualitative map
+//!
+//! (Crate documentation with the math and a runnable example is written with the modules.)
+
+pub mod belief;
+pub mod candidates;
+pub mod error;
+pub mod focused;
+pub mod gain;
+pub mod nbv;
+pub mod pursuit;

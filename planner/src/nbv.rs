@@ -1,0 +1,1 @@
+//! `nbv` (being written).

@@ -1,0 +1,1 @@
+//! Integration tests of `planner` (one binary; one submodule per area).

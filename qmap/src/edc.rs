@@ -1,0 +1,1 @@
+//! `edc` (being written).

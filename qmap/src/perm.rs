@@ -1,0 +1,1 @@
+//! `perm` (being written).

@@ -1,0 +1,1 @@
+//! Integration tests of `qmap` (one binary; one submodule per area).

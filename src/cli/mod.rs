@@ -1,0 +1,103 @@
+//! Command-line layer: one module per subcommand, each with its clap `Args` and a
+//! `run` function. Every command prints exactly one JSON document (or JSON lines) on
+//! stdout; faults map to exit codes through [`CliError`].
+
+#![allow(dead_code)] // removed once every subcommand is wired in
+
+use std::io::Write;
+use std::path::Path;
+
+pub mod bench_explore;
+pub mod bench_focused;
+pub mod bench_nbv;
+pub mod bench_propagation;
+pub mod bench_pursuit;
+pub mod bench_triplet;
+pub mod compose;
+pub mod edc;
+pub mod explore;
+pub mod plan;
+pub mod propagate;
+pub mod triplet;
+
+/// A command's failure, carrying the exit status the contract gives it.
+#[derive(Debug)]
+pub enum CliError {
+    /// Bad input: malformed JSON, non-finite numbers, wrong lengths, unknown ids,
+    /// missing files, invalid worlds or options. Exit status 2.
+    BadInput(String),
+    /// The query is well formed but has no answer (for `plan`: no path). Exit status 3.
+    NoSolution(String),
+    /// Anything else (an I/O failure while writing results, an internal fault). Exit 1.
+    Internal(anyhow::Error),
+}
+
+impl CliError {
+    /// Shorthand for a [`CliError::BadInput`].
+    pub fn bad(msg: impl Into<String>) -> Self {
+        CliError::BadInput(msg.into())
+    }
+
+    /// The process exit status for this error.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            CliError::BadInput(_) => 2,
+            CliError::NoSolution(_) => 3,
+            CliError::Internal(_) => 1,
+        }
+    }
+
+    /// The one line printed on stderr.
+    pub fn message(&self) -> String {
+        match self {
+            CliError::BadInput(m) => format!("error: {m}"),
+            CliError::NoSolution(m) => format!("no solution: {m}"),
+            CliError::Internal(e) => format!("internal error: {e:#}"),
+        }
+    }
+}
+
+impl From<anyhow::Error> for CliError {
+    fn from(e: anyhow::Error) -> Self {
+        CliError::Internal(e)
+    }
+}
+
+/// Result of a command.
+pub type CliResult = Result<(), CliError>;
+
+/// Print one JSON document on stdout (pretty when stdout is a terminal), newline-terminated.
+pub fn emit_json<T: serde::Serialize>(value: &T) -> CliResult {
+    use std::io::IsTerminal;
+    let stdout = std::io::stdout();
+    let text = if stdout.is_terminal() {
+        serde_json::to_string_pretty(value)
+    } else {
+        serde_json::to_string(value)
+    }
+    .map_err(|e| CliError::Internal(e.into()))?;
+    let mut lock = stdout.lock();
+    writeln!(lock, "{text}").map_err(|e| CliError::Internal(e.into()))?;
+    lock.flush().map_err(|e| CliError::Internal(e.into()))
+}
+
+/// Read a file that must exist, naming it on failure (exit 2).
+pub fn read_file(path: &Path) -> Result<String, CliError> {
+    std::fs::read_to_string(path)
+        .map_err(|e| CliError::bad(format!("cannot read {}: {e}", path.display())))
+}
+
+/// Parse JSON text into `T`, naming the source and serde's line/column on failure (exit 2).
+pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str, source: &str) -> Result<T, CliError> {
+    serde_json::from_str(text).map_err(|e| CliError::bad(format!("{source}: {e}")))
+}
+
+/// Check that every number is finite, naming `field` if not (exit 2).
+pub fn check_finite(field: &str, values: &[f64]) -> CliResult {
+    match values.iter().position(|v| !v.is_finite()) {
+        None => Ok(()),
+        Some(i) => Err(CliError::bad(format!(
+            "{field}[{i}] is not a finite number"
+        ))),
+    }
+}

@@ -1,0 +1,1 @@
+//! `collision` (being written).

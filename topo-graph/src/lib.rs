@@ -1,0 +1,9 @@
+//! # topo-graph — topological feature graph, collision checking, PRM
+//!
+//! (Crate documentation with the math and a runnable example is written with the modules.)
+
+pub mod collision;
+pub mod error;
+pub mod prm;
+pub mod tfg;
+pub mod visibility;

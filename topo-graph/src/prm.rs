@@ -1,0 +1,1 @@
+//! `prm` (being written).

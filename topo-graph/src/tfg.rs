@@ -1,0 +1,1 @@
+//! `tfg` (being written).

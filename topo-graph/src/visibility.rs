@@ -1,0 +1,1 @@
+//! `visibility` (being written).

@@ -1,0 +1,1 @@
+//! Integration tests of `topo-graph` (one binary; one submodule per area).
