@@ -1,8 +1,9 @@
 //! Criterion benchmarks of `qmap` (one bench binary; one module per area).
 #![allow(missing_docs)]
-use criterion::{criterion_group, criterion_main, Criterion};
 
-fn placeholder(_c: &mut Criterion) {}
+#[path = "qmap/compose.rs"]
+mod compose;
+#[path = "qmap/estimate.rs"]
+mod estimate;
 
-criterion_group!(benches, placeholder);
-criterion_main!(benches);
+criterion::criterion_main!(estimate::benches, compose::benches);

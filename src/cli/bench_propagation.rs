@@ -8,5 +8,7 @@ pub struct Args {}
 
 /// Run the subcommand.
 pub fn run(_args: Args) -> CliResult {
-    Err(CliError::Internal(anyhow::anyhow!("`bench_propagation` is not available in this build yet")))
+    Err(CliError::Internal(anyhow::anyhow!(
+        "`bench_propagation` is not available in this build yet"
+    )))
 }

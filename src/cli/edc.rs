@@ -11,5 +11,7 @@ pub enum Cmd {
 
 /// Run the subcommand.
 pub fn run(_cmd: Cmd) -> CliResult {
-    Err(CliError::Internal(anyhow::anyhow!("`edc` is not available in this build yet")))
+    Err(CliError::Internal(anyhow::anyhow!(
+        "`edc` is not available in this build yet"
+    )))
 }

@@ -1,6 +1,6 @@
 //! Criterion benchmarks of `topo-graph` (one bench binary; one module per area).
 #![allow(missing_docs)]
-use criterion::{criterion_group, criterion_main, Criterion};
+use criterion::{Criterion, criterion_group, criterion_main};
 
 fn placeholder(_c: &mut Criterion) {}
 
