@@ -1,1 +1,61 @@
-//! `error` (being written).
+//! The one error type of `qmap`.
+
+use thiserror::Error;
+
+/// Every fault `qmap` reports instead of panicking. Each variant names the offending
+/// input so that a command-line layer can print it as a single clear line.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum QmapError {
+    /// An EDC state number outside `1..=20`.
+    #[error("EDC state number {0} is outside 1..=20")]
+    InvalidStateNumber(u8),
+    /// An EDC state index outside `0..=19`.
+    #[error("EDC state index {0} is outside 0..=19")]
+    InvalidStateIndex(usize),
+    /// A number that must be finite is NaN or infinite.
+    #[error("{what} is not a finite number")]
+    NonFinite {
+        /// The field or quantity at fault.
+        what: String,
+    },
+    /// Degenerate geometry: coincident landmarks, a camera on the baseline, parallel rays.
+    #[error("degenerate geometry: {0}")]
+    Degenerate(String),
+    /// A slice or list of the wrong length.
+    #[error("{what} has length {got}, expected {expected}")]
+    WrongLength {
+        /// The field or quantity at fault.
+        what: String,
+        /// The length required.
+        expected: usize,
+        /// The length given.
+        got: usize,
+    },
+    /// A probability weight below zero.
+    #[error("weight {index} is negative ({value})")]
+    NegativeWeight {
+        /// Position of the weight (0-based; index 0 = state 1 for distributions).
+        index: usize,
+        /// The offending value.
+        value: f64,
+    },
+    /// Weights (or a fused product) with no mass at all: nothing to normalise.
+    #[error("no probability mass: {0}")]
+    ZeroMass(String),
+    /// An estimator or algorithm parameter outside its valid range.
+    #[error("invalid parameter `{name}`: {reason}")]
+    InvalidParam {
+        /// The parameter's field name.
+        name: String,
+        /// Why it is invalid.
+        reason: String,
+    },
+    /// A measurement (view) that cannot be used.
+    #[error("view {index}: {reason}")]
+    InvalidView {
+        /// 0-based index of the view.
+        index: usize,
+        /// Why it is invalid.
+        reason: String,
+    },
+}

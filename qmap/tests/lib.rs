@@ -1,1 +1,4 @@
 //! Integration tests of `qmap` (one binary; one submodule per area).
+
+mod dist;
+mod edc;
