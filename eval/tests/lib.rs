@@ -1,1 +1,3 @@
 //! Integration tests of `eval` (one binary; one submodule per area).
+
+mod world;

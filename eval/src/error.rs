@@ -1,0 +1,68 @@
+//! The error type of `eval`.
+
+/// Everything that can go wrong in `eval`: an invalid or unreadable world, a bad
+/// parameter, or a failure reported by another qexplore crate.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// A world failed validation; `field` names the offending part
+    /// (for example `obstacles[2].polygon`).
+    #[error("{field}: {msg}")]
+    InvalidWorld {
+        /// Path of the faulty field inside the world file.
+        field: String,
+        /// What is wrong with it.
+        msg: String,
+    },
+    /// The world text is not valid JSON for the world format (serde's message,
+    /// with line and column).
+    #[error("world JSON: {0}")]
+    Parse(String),
+    /// A world file exists but could not be read.
+    #[error("cannot read world file {path}: {msg}")]
+    Io {
+        /// The path given.
+        path: String,
+        /// The operating system's message.
+        msg: String,
+    },
+    /// Neither a built-in world name nor an existing file.
+    #[error("unknown world `{name}`: not a built-in world ({known}) and no such file")]
+    UnknownWorld {
+        /// The name or path given.
+        name: String,
+        /// The built-in names, comma separated.
+        known: String,
+    },
+    /// A parameter (of the simulator, a run, a policy) is out of range.
+    #[error("invalid parameter {field}: {msg}")]
+    InvalidParam {
+        /// The parameter's name.
+        field: String,
+        /// What is wrong with it.
+        msg: String,
+    },
+    /// A failure inside another qexplore crate, with its message.
+    #[error("{0}")]
+    Upstream(String),
+}
+
+/// The error returned by world loading and validation (an alias of [`EvalError`]).
+pub type WorldError = EvalError;
+
+impl EvalError {
+    /// Shorthand for [`EvalError::InvalidWorld`].
+    pub fn world(field: impl Into<String>, msg: impl Into<String>) -> Self {
+        EvalError::InvalidWorld {
+            field: field.into(),
+            msg: msg.into(),
+        }
+    }
+
+    /// Shorthand for [`EvalError::InvalidParam`].
+    pub fn param(field: impl Into<String>, msg: impl Into<String>) -> Self {
+        EvalError::InvalidParam {
+            field: field.into(),
+            msg: msg.into(),
+        }
+    }
+}
