@@ -1,1 +1,100 @@
-//! `error` (being written).
+//! The crate's one error type.
+
+use thiserror::Error;
+
+/// Everything that can go wrong in `topo-graph`. Each variant names the fault.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum TopoError {
+    /// A number that must be finite was NaN or infinite.
+    #[error("{field} is not a finite number")]
+    NonFinite {
+        /// The field at fault.
+        field: String,
+    },
+    /// A polygon is degenerate (fewer than 3 vertices, zero area, repeated vertices)
+    /// or self-intersecting.
+    #[error("invalid polygon: {reason}")]
+    InvalidPolygon {
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A circle with a non-positive or non-finite radius.
+    #[error("invalid circle: {reason}")]
+    InvalidCircle {
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A segment of zero length or with non-finite endpoints.
+    #[error("invalid segment: {reason}")]
+    InvalidSegment {
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// Bounds with `min >= max` on an axis, or non-finite bounds.
+    #[error("invalid bounds: {reason}")]
+    InvalidBounds {
+        /// What is wrong with them.
+        reason: String,
+    },
+    /// A parameter outside its admissible range.
+    #[error("invalid parameter {name}: {reason}")]
+    InvalidParameter {
+        /// The parameter's name.
+        name: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// The query's start configuration is in collision (or outside the bounds).
+    #[error("start {x}, {y} is in collision or outside the free space")]
+    StartInvalid {
+        /// Start x.
+        x: f64,
+        /// Start y.
+        y: f64,
+    },
+    /// The query's goal configuration is in collision (or outside the bounds).
+    #[error("goal {x}, {y} is in collision or outside the free space")]
+    GoalInvalid {
+        /// Goal x.
+        x: f64,
+        /// Goal y.
+        y: f64,
+    },
+    /// No collision-free path was found between start and goal.
+    #[error("no path found: {reason}")]
+    NoPath {
+        /// Why (for example: start and goal in different components of the roadmap).
+        reason: String,
+    },
+    /// A scan whose lengths disagree or which has no beams.
+    #[error("invalid scan: {reason}")]
+    InvalidScan {
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A vertex, landmark or shape id that does not exist.
+    #[error("unknown {what} id {id}")]
+    UnknownId {
+        /// What kind of id.
+        what: String,
+        /// The id.
+        id: u64,
+    },
+}
+
+impl TopoError {
+    /// Shorthand for [`TopoError::NonFinite`].
+    pub(crate) fn non_finite(field: impl Into<String>) -> Self {
+        TopoError::NonFinite {
+            field: field.into(),
+        }
+    }
+
+    /// Shorthand for [`TopoError::InvalidParameter`].
+    pub(crate) fn param(name: impl Into<String>, reason: impl Into<String>) -> Self {
+        TopoError::InvalidParameter {
+            name: name.into(),
+            reason: reason.into(),
+        }
+    }
+}

@@ -7,3 +7,6 @@ pub mod error;
 pub mod prm;
 pub mod tfg;
 pub mod visibility;
+
+pub use collision::{DiscChecker, ObstacleSet, Point, RayHit, ShapeId, ValidityChecker, Vector};
+pub use error::TopoError;

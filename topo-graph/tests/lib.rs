@@ -1,1 +1,3 @@
 //! Integration tests of `topo-graph` (one binary; one submodule per area).
+
+mod collision;
