@@ -1,6 +1,30 @@
 //! # eval — simulator, worlds, exploration runs, baselines and reports
 //!
-//! (Crate documentation with the math and a runnable example is written with the modules.)
+//! - [`world`]: the JSON world format of `INTERFACE.md` (bounds as walls, polygonal
+//!   obstacles, cylindrical landmarks, start pose, robot and sensor), validated so that
+//!   every error names its field; built-in worlds `arena` (default), `office`, `field`.
+//! - [`sim`]: a unicycle disc robot advanced by a fixed tick to the exact arc end point
+//!   along its chord (so the swept disc is a capsule and collision tests are exact),
+//!   odometry whose error variance grows linearly with distance and rotation, a bearing
+//!   camera (field of view, range, occlusion by a ray cast to the landmark's centre,
+//!   Gaussian azimuth noise) and a range scanner, all seeded (`ChaCha8Rng`).
+//! - [`geom`]: independent exact planar geometry used to validate worlds and to audit
+//!   trajectories for collisions.
+//!
+//! ```
+//! use eval::sim::{Command, Sim, SimParams, audit_collisions};
+//! use eval::world::World;
+//!
+//! let world = World::default_world();
+//! let mut sim = Sim::new(&world, SimParams::default(), 7).unwrap();
+//! for _ in 0..10 {
+//!     sim.step(Command { v: 0.3, omega: 0.1 });
+//! }
+//! let seen = sim.observe_landmarks();
+//! assert!(!seen.is_empty());
+//! assert_eq!(sim.trajectory().len(), 11);
+//! assert_eq!(audit_collisions(&world, sim.trajectory()).len(), sim.collisions());
+//! ```
 
 pub mod error;
 pub mod explore;

@@ -10,6 +10,8 @@
 use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
 
+use topo_graph::collision::ObstacleSet;
+
 use crate::error::{EvalError, WorldError};
 use crate::geom;
 
@@ -381,6 +383,27 @@ impl World {
             }
         }
         Ok(())
+    }
+
+    /// The world's geometry as a [`topo_graph::collision::ObstacleSet`]: the bounds as
+    /// walls, every obstacle polygon (shape ids `0..obstacles.len()` in file order) and,
+    /// when `include_landmarks`, every landmark cylinder (shape id
+    /// `obstacles.len() + k` for `landmarks[k]`). The robot radius is *not* added:
+    /// query with it. `O(n log n)` in the number of primitives.
+    pub fn obstacle_set(&self, include_landmarks: bool) -> Result<ObstacleSet, WorldError> {
+        let up = |e: topo_graph::error::TopoError| EvalError::Upstream(e.to_string());
+        let mut set = ObstacleSet::new();
+        let b = self.bounds;
+        set.set_bounds(b[0], b[1], b[2], b[3]).map_err(up)?;
+        for o in &self.obstacles {
+            set.add_polygon(&o.points()).map_err(up)?;
+        }
+        if include_landmarks {
+            for l in &self.landmarks {
+                set.add_circle(l.position(), l.radius).map_err(up)?;
+            }
+        }
+        Ok(set)
     }
 
     /// Distance from the robot disc's centre at `p` to the nearest obstacle, landmark

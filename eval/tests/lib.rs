@@ -1,3 +1,4 @@
 //! Integration tests of `eval` (one binary; one submodule per area).
 
+mod sim;
 mod world;
