@@ -7,5 +7,9 @@ pub mod candidates;
 pub mod error;
 pub mod focused;
 pub mod gain;
+pub mod geom;
 pub mod nbv;
 pub mod pursuit;
+
+pub use error::PlannerError;
+pub use geom::Pose2;
