@@ -30,5 +30,6 @@ pub mod error;
 pub mod explore;
 pub mod geom;
 pub mod plot;
+pub mod record;
 pub mod sim;
 pub mod world;

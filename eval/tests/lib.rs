@@ -1,4 +1,5 @@
 //! Integration tests of `eval` (one binary; one submodule per area).
 
+mod record;
 mod sim;
 mod world;
