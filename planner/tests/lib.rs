@@ -1,1 +1,3 @@
 //! Integration tests of `planner` (one binary; one submodule per area).
+
+mod belief;
