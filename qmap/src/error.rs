@@ -58,4 +58,33 @@ pub enum QmapError {
         /// Why it is invalid.
         reason: String,
     },
+    // --- composition, triplet graph, propagation (H2) ---
+    /// A propagation model or triplet graph that is malformed (wrong arity, unknown
+    /// variable, bad prior ...); the message names the fault.
+    #[error("invalid propagation model: {0}")]
+    InvalidModel(String),
+    /// Exact inference would need an intermediate factor above the configured limit.
+    #[error(
+        "exact elimination needs an intermediate factor of {needed} entries (over {vars} variables), above the limit of {limit}; use an approximate method"
+    )]
+    TooLarge {
+        /// Entries of the largest intermediate factor (or joint assignments).
+        needed: u128,
+        /// Variables in that factor.
+        vars: usize,
+        /// The configured limit.
+        limit: u128,
+    },
+    /// Priors and factors that admit no joint assignment.
+    #[error("inconsistent model: {0}")]
+    Inconsistent(String),
+    /// A triplet id that is not a node of the triplet graph.
+    #[error("unknown triplet [{}, {}, {}]", .0[0], .0[1], .0[2])]
+    UnknownTriplet([u32; 3]),
+    /// A triplet with two equal landmark ids.
+    #[error("degenerate triplet [{}, {}, {}]: the three landmarks must be distinct", .0[0], .0[1], .0[2])]
+    DegenerateTriplet([u32; 3]),
+    /// A composition or permutation table that cannot be built or decoded.
+    #[error("composition table: {0}")]
+    Table(String),
 }

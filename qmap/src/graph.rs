@@ -1,1 +1,553 @@
-//! `graph` (being written).
+//! The triplet graph: ordered landmark triplets and the composition factors between them,
+//! on a petgraph factor graph.
+//!
+//! Nodes of the petgraph graph are either triplets (`[a, b, c]` = AB:C, with an optional
+//! own estimate when observed) or factors; an undirected edge joins a factor to each of
+//! its triplets, weighted by the triplet's position (composition: 0 = AB:C, 1 = BC:D,
+//! 2 = AB:D; permutation link: 0 = AB:C, 1 = the permuted triplet). With
+//! [`GraphParams::auto_factors`] every ordered `(a, b, c, d)` of distinct landmarks whose
+//! AB:C, BC:D and AB:D are all nodes gets its composition factor as soon as the last of
+//! the three is added (`O(L)` hash look-ups per added node, `L` landmarks). With
+//! [`GraphParams::perm_links`] each pair of orderings of the same three landmarks is
+//! joined once by its permutation table.
+//!
+//! [`TripletGraph::model`] turns the graph into a generic [`Model`] (variable `v` = the
+//! `v`-th triplet added) for the methods of [`crate::propagate`];
+//! [`TripletGraph::propagate`] and [`TripletGraph::decay`] wrap that.
+
+use std::collections::{BTreeSet, HashMap, HashSet};
+use std::sync::Arc;
+
+use petgraph::graph::{NodeIndex, UnGraph};
+use serde::{Deserialize, Serialize};
+
+use crate::compose::default_table;
+use crate::dist::Dist;
+use crate::edc::NUM_STATES;
+use crate::error::QmapError;
+use crate::perm::{Perm, default_perm_tables};
+use crate::propagate::{
+    BpParams, ExactParams, Marginals, Model, Potential, decay, exact, greedy, loopy_bp,
+};
+
+/// A triplet id `[a, b, c]`: landmark `c` in the frame of `a → b` (AB:C).
+pub type TripletId = [u32; 3];
+
+/// Options of a [`TripletGraph`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct GraphParams {
+    /// Add every composition factor among present nodes automatically. Default true.
+    pub auto_factors: bool,
+    /// Join orderings of the same three landmarks by permutation tables. Default false.
+    pub perm_links: bool,
+}
+
+impl Default for GraphParams {
+    fn default() -> Self {
+        GraphParams {
+            auto_factors: true,
+            perm_links: false,
+        }
+    }
+}
+
+/// A node of the petgraph factor graph.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GNode {
+    /// An ordered triplet with its variable index and optional own estimate.
+    Triplet {
+        /// The triplet.
+        id: TripletId,
+        /// Variable index (insertion order).
+        var: u32,
+        /// Own estimate when observed.
+        estimate: Option<Dist>,
+    },
+    /// A composition factor over the variables (AB:C, BC:D, AB:D).
+    Composition {
+        /// Variable indices in factor order.
+        vars: [u32; 3],
+    },
+    /// A permutation link between AB:C (`vars[0]`) and its permutation `perm` (`vars[1]`).
+    PermLink {
+        /// Variable indices.
+        vars: [u32; 2],
+        /// The permutation.
+        perm: Perm,
+    },
+}
+
+/// Which propagation method to run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "method", rename_all = "snake_case")]
+pub enum Method {
+    /// Exact marginals ([`crate::propagate::exact`]).
+    Exact(ExactParams),
+    /// The seed's greedy single pass ([`crate::propagate::greedy`]).
+    Greedy,
+    /// Damped loopy belief propagation ([`crate::propagate::loopy_bp`]).
+    LoopyBp(BpParams),
+}
+
+/// Marginals per triplet, from [`TripletGraph::propagate`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct TripletMarginals {
+    /// Triplets in insertion order.
+    pub ids: Vec<TripletId>,
+    /// One distribution per triplet (uniform where nothing reached it).
+    pub dists: Vec<Dist>,
+    /// Whether the triplet had an own estimate.
+    pub observed: Vec<bool>,
+    /// Whether the triplet is observed or connected to an observed one.
+    pub reached: Vec<bool>,
+    /// Greedy commit order / exact elimination order (empty for loopy BP).
+    pub order: Vec<TripletId>,
+    /// The raw output of the generic method.
+    pub raw: Marginals,
+    index: HashMap<TripletId, usize>,
+}
+
+impl TripletMarginals {
+    /// The marginal of one triplet. `O(1)`.
+    pub fn get(&self, id: TripletId) -> Option<&Dist> {
+        self.index.get(&id).map(|&v| &self.dists[v])
+    }
+
+    /// Mean ISC over all triplets (0 for an empty graph).
+    pub fn mean_isc(&self) -> f64 {
+        if self.dists.is_empty() {
+            0.0
+        } else {
+            self.dists.iter().map(Dist::isc).sum::<f64>() / self.dists.len() as f64
+        }
+    }
+}
+
+/// The triplet graph (see the module docs).
+#[derive(Debug, Clone)]
+pub struct TripletGraph {
+    params: GraphParams,
+    graph: UnGraph<GNode, u8>,
+    index: HashMap<TripletId, NodeIndex>,
+    triplets: Vec<NodeIndex>,
+    landmarks: BTreeSet<u32>,
+    factor_keys: HashSet<[u32; 3]>,
+    factors: Vec<NodeIndex>,
+    link_keys: HashSet<[u32; 2]>,
+    links: Vec<NodeIndex>,
+}
+
+impl Default for TripletGraph {
+    fn default() -> Self {
+        TripletGraph::new(GraphParams::default())
+    }
+}
+
+fn check_id(id: TripletId) -> Result<(), QmapError> {
+    if id[0] == id[1] || id[0] == id[2] || id[1] == id[2] {
+        Err(QmapError::DegenerateTriplet(id))
+    } else {
+        Ok(())
+    }
+}
+
+impl TripletGraph {
+    /// An empty graph.
+    pub fn new(params: GraphParams) -> Self {
+        TripletGraph {
+            params,
+            graph: UnGraph::default(),
+            index: HashMap::new(),
+            triplets: Vec::new(),
+            landmarks: BTreeSet::new(),
+            factor_keys: HashSet::new(),
+            factors: Vec::new(),
+            link_keys: HashSet::new(),
+            links: Vec::new(),
+        }
+    }
+
+    /// The options.
+    pub fn params(&self) -> GraphParams {
+        self.params
+    }
+
+    /// Register a landmark id (returns whether it was new). Nodes add their landmarks
+    /// automatically; this only matters for [`TripletGraph::add_all_triplets`].
+    pub fn add_landmark(&mut self, id: u32) -> bool {
+        self.landmarks.insert(id)
+    }
+
+    /// Landmark ids, ascending.
+    pub fn landmarks(&self) -> impl Iterator<Item = u32> + '_ {
+        self.landmarks.iter().copied()
+    }
+
+    /// Whether `id` is a node.
+    pub fn contains(&self, id: TripletId) -> bool {
+        self.index.contains_key(&id)
+    }
+
+    /// Number of triplet nodes.
+    pub fn num_nodes(&self) -> usize {
+        self.triplets.len()
+    }
+
+    /// Number of composition factors.
+    pub fn num_factors(&self) -> usize {
+        self.factors.len()
+    }
+
+    /// Number of permutation links.
+    pub fn num_links(&self) -> usize {
+        self.links.len()
+    }
+
+    /// Triplet ids in insertion (variable) order.
+    pub fn node_ids(&self) -> Vec<TripletId> {
+        self.triplets.iter().map(|&n| self.triplet(n).0).collect()
+    }
+
+    /// The underlying petgraph factor graph (read-only).
+    pub fn petgraph(&self) -> &UnGraph<GNode, u8> {
+        &self.graph
+    }
+
+    fn triplet(&self, n: NodeIndex) -> (TripletId, u32, Option<&Dist>) {
+        match &self.graph[n] {
+            GNode::Triplet { id, var, estimate } => (*id, *var, estimate.as_ref()),
+            _ => ([0; 3], 0, None),
+        }
+    }
+
+    fn var(&self, id: TripletId) -> Option<u32> {
+        self.index.get(&id).map(|&n| self.triplet(n).1)
+    }
+
+    /// Add a triplet node (no-op if present) and, per the options, the factors and links
+    /// it completes. Returns its variable index. `O(L)` expected.
+    ///
+    /// Errors: [`QmapError::DegenerateTriplet`] when two ids are equal.
+    pub fn add_node(&mut self, id: TripletId) -> Result<usize, QmapError> {
+        check_id(id)?;
+        if let Some(v) = self.var(id) {
+            return Ok(v as usize);
+        }
+        let var = self.triplets.len() as u32;
+        let n = self.graph.add_node(GNode::Triplet {
+            id,
+            var,
+            estimate: None,
+        });
+        self.index.insert(id, n);
+        self.triplets.push(n);
+        for l in id {
+            self.landmarks.insert(l);
+        }
+        if self.params.auto_factors {
+            let [x, y, z] = id;
+            let ws: Vec<u32> = self
+                .landmarks
+                .iter()
+                .copied()
+                .filter(|w| !id.contains(w))
+                .collect();
+            for w in ws {
+                // as p1 (A=x, B=y, C=z, D=w); as p2 (A=w, B=x, C=y, D=z); as t (A=x, B=y, C=w, D=z)
+                let cands = [
+                    ([x, y, z], [y, z, w], [x, y, w]),
+                    ([w, x, y], [x, y, z], [w, x, z]),
+                    ([x, y, w], [y, w, z], [x, y, z]),
+                ];
+                for (p1, p2, t) in cands {
+                    if self.contains(p1) && self.contains(p2) && self.contains(t) {
+                        self.insert_factor(p1, p2, t);
+                    }
+                }
+            }
+        }
+        if self.params.perm_links {
+            for p in Perm::ALL {
+                let other = p.apply(id);
+                if let Some(&on) = self.index.get(&other) {
+                    let ov = self.triplet(on).1;
+                    let key = [var.min(ov), var.max(ov)];
+                    if self.link_keys.insert(key) {
+                        // orient the link as (other, p⁻¹(other)) = (other, id)
+                        let f = self.graph.add_node(GNode::PermLink {
+                            vars: [ov, var],
+                            perm: p.inverse(),
+                        });
+                        self.graph.add_edge(f, on, 0);
+                        self.graph.add_edge(f, n, 1);
+                        self.links.push(f);
+                    }
+                }
+            }
+        }
+        Ok(var as usize)
+    }
+
+    fn insert_factor(&mut self, p1: TripletId, p2: TripletId, t: TripletId) -> bool {
+        let (Some(&n1), Some(&n2), Some(&nt)) =
+            (self.index.get(&p1), self.index.get(&p2), self.index.get(&t))
+        else {
+            return false;
+        };
+        let vars = [self.triplet(n1).1, self.triplet(n2).1, self.triplet(nt).1];
+        if !self.factor_keys.insert(vars) {
+            return false;
+        }
+        let f = self.graph.add_node(GNode::Composition { vars });
+        self.graph.add_edge(f, n1, 0);
+        self.graph.add_edge(f, n2, 1);
+        self.graph.add_edge(f, nt, 2);
+        self.factors.push(f);
+        true
+    }
+
+    /// Add every ordered triplet of distinct landmarks among the known landmarks and
+    /// `extra`. Returns how many nodes were new. `O(L³)`.
+    pub fn add_all_triplets(&mut self, extra: &[u32]) -> Result<usize, QmapError> {
+        self.landmarks.extend(extra.iter().copied());
+        let ls: Vec<u32> = self.landmarks.iter().copied().collect();
+        let before = self.num_nodes();
+        for &a in &ls {
+            for &b in &ls {
+                for &c in &ls {
+                    if a != b && a != c && b != c {
+                        self.add_node([a, b, c])?;
+                    }
+                }
+            }
+        }
+        Ok(self.num_nodes() - before)
+    }
+
+    /// Add an explicit composition factor (AB:C, BC:D → AB:D). Returns false when it
+    /// already exists. Errors: ids not of the shape `[a,b,c]`, `[b,c,d]`, `[a,b,d]` with
+    /// distinct a, b, c, d, or a triplet that is not a node.
+    pub fn add_factor(
+        &mut self,
+        p1: TripletId,
+        p2: TripletId,
+        t: TripletId,
+    ) -> Result<bool, QmapError> {
+        let [a, b, c] = p1;
+        let d = p2[2];
+        if p2 != [b, c, d] || t != [a, b, d] || d == a || d == b || d == c {
+            return Err(QmapError::InvalidModel(format!(
+                "factor p1 {p1:?}, p2 {p2:?}, t {t:?} is not of the form AB:C, BC:D, AB:D with distinct A, B, C, D"
+            )));
+        }
+        for id in [p1, p2, t] {
+            check_id(id)?;
+            if !self.contains(id) {
+                return Err(QmapError::UnknownTriplet(id));
+            }
+        }
+        Ok(self.insert_factor(p1, p2, t))
+    }
+
+    /// The composition factors as `(p1, p2, t)` ids, in insertion order.
+    pub fn factors(&self) -> Vec<(TripletId, TripletId, TripletId)> {
+        let ids = self.node_ids();
+        self.factors
+            .iter()
+            .filter_map(|&f| match &self.graph[f] {
+                GNode::Composition { vars } => Some((
+                    ids[vars[0] as usize],
+                    ids[vars[1] as usize],
+                    ids[vars[2] as usize],
+                )),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// Set (or with `None` clear) the own estimate of a triplet, adding the node if
+    /// needed. `O(L)` when the node is new, else `O(1)`.
+    pub fn observe(&mut self, id: TripletId, estimate: Option<Dist>) -> Result<(), QmapError> {
+        self.add_node(id)?;
+        let n = self.index[&id];
+        if let GNode::Triplet { estimate: e, .. } = &mut self.graph[n] {
+            *e = estimate;
+        }
+        Ok(())
+    }
+
+    /// The own estimate of a triplet. Errors when it is not a node.
+    pub fn estimate(&self, id: TripletId) -> Result<Option<&Dist>, QmapError> {
+        let n = self.index.get(&id).ok_or(QmapError::UnknownTriplet(id))?;
+        Ok(self.triplet(*n).2)
+    }
+
+    /// The generic model: variable `v` = the `v`-th triplet, priors = own estimates,
+    /// potential 0 = the default composition table, then one per permutation used.
+    /// `O(V + F)`.
+    pub fn model(&self) -> Result<Model, QmapError> {
+        self.model_with(&[])
+    }
+
+    fn model_with(&self, extra: &[(TripletId, Dist)]) -> Result<Model, QmapError> {
+        let mut m = Model::new(NUM_STATES);
+        for &n in &self.triplets {
+            m.add_var(self.triplet(n).2.map(|d| &d.probs()[..]))?;
+        }
+        for (id, d) in extra {
+            let v = self.var(*id).ok_or(QmapError::UnknownTriplet(*id))?;
+            m.set_prior(v as usize, Some(&d.probs()[..]))?;
+        }
+        let comp = m.add_potential(default_table().potential())?;
+        for &f in &self.factors {
+            if let GNode::Composition { vars } = &self.graph[f] {
+                m.add_factor(
+                    &[vars[0] as usize, vars[1] as usize, vars[2] as usize],
+                    comp,
+                )?;
+            }
+        }
+        if !self.links.is_empty() {
+            let tables = default_perm_tables();
+            let mut pot_of: HashMap<Perm, u32> = HashMap::new();
+            for &f in &self.links {
+                if let GNode::PermLink { vars, perm } = &self.graph[f] {
+                    let pid = match pot_of.get(perm) {
+                        Some(&p) => p,
+                        None => {
+                            let pot: Arc<Potential> = tables.get(*perm).potential();
+                            let p = m.add_potential(pot)?;
+                            pot_of.insert(*perm, p);
+                            p
+                        }
+                    };
+                    m.add_factor(&[vars[0] as usize, vars[1] as usize], pid)?;
+                }
+            }
+        }
+        Ok(m)
+    }
+
+    /// Run a propagation method over the graph. Cost: that of the method
+    /// (greedy: `O(F·nnz)`, see [`crate::propagate`]).
+    pub fn propagate(&self, method: &Method) -> Result<TripletMarginals, QmapError> {
+        self.propagate_with(method, &[])
+    }
+
+    /// [`TripletGraph::propagate`] with some estimates replaced or added for this run
+    /// only (e.g. the planner's hypothetical observations). Errors on unknown ids.
+    pub fn propagate_with(
+        &self,
+        method: &Method,
+        extra: &[(TripletId, Dist)],
+    ) -> Result<TripletMarginals, QmapError> {
+        let m = self.model_with(extra)?;
+        let raw = match method {
+            Method::Exact(p) => exact(&m, p)?,
+            Method::Greedy => greedy(&m)?,
+            Method::LoopyBp(p) => loopy_bp(&m, p)?,
+        };
+        let ids = self.node_ids();
+        let dists = raw
+            .marginals
+            .iter()
+            .map(|p| Dist::from_weights(p))
+            .collect::<Result<Vec<_>, _>>()?;
+        let observed = (0..ids.len()).map(|v| m.prior(v).is_some()).collect();
+        let order = raw.order.iter().map(|&v| ids[v]).collect();
+        let index = ids.iter().enumerate().map(|(v, &id)| (id, v)).collect();
+        Ok(TripletMarginals {
+            reached: raw.reached.clone(),
+            ids,
+            dists,
+            observed,
+            order,
+            raw,
+            index,
+        })
+    }
+
+    /// Composition levels (decay model, [`crate::propagate::decay`]) per triplet in
+    /// insertion order: observed triplets start at their ISC, `extra` adds or overrides
+    /// starting levels (hypothetical observations). Errors on unknown ids or a level
+    /// outside [0, 1]. `O(V + F log F)`.
+    pub fn decay(&self, alpha: f64, extra: &[(TripletId, f64)]) -> Result<Vec<f64>, QmapError> {
+        let mut init: Vec<Option<f64>> = self
+            .triplets
+            .iter()
+            .map(|&n| self.triplet(n).2.map(Dist::isc))
+            .collect();
+        for &(id, l) in extra {
+            let v = self.var(id).ok_or(QmapError::UnknownTriplet(id))?;
+            if !(0.0..=1.0).contains(&l) {
+                return Err(QmapError::InvalidModel(format!(
+                    "composition level of {id:?} must be in [0, 1], got {l}"
+                )));
+            }
+            init[v as usize] = Some(l);
+        }
+        let mut m = Model::new(NUM_STATES);
+        for _ in &self.triplets {
+            m.add_var(None)?;
+        }
+        let comp = m.add_potential(default_table().potential())?;
+        for &f in &self.factors {
+            if let GNode::Composition { vars } = &self.graph[f] {
+                m.add_factor(
+                    &[vars[0] as usize, vars[1] as usize, vars[2] as usize],
+                    comp,
+                )?;
+            }
+        }
+        Ok(decay(&m, &init, alpha)?.level)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::edc::State;
+
+    #[test]
+    fn auto_factors_count_all_ordered_quadruples() {
+        let mut g = TripletGraph::default();
+        g.add_all_triplets(&[1, 2, 3, 4, 5]).unwrap();
+        assert_eq!(g.num_nodes(), 60);
+        assert_eq!(g.num_factors(), 120); // 5·4·3·2 ordered (a,b,c,d)
+        assert!(matches!(
+            g.add_node([1, 1, 2]),
+            Err(QmapError::DegenerateTriplet(_))
+        ));
+        assert!(!g.add_factor([1, 2, 3], [2, 3, 4], [1, 2, 4]).unwrap());
+        assert!(g.add_factor([1, 2, 3], [2, 4, 4], [1, 2, 4]).is_err());
+    }
+
+    #[test]
+    fn greedy_one_factor_two_parents_is_the_composition() {
+        let mut g = TripletGraph::default();
+        let p1 = Dist::from_weights(&(1..=20).map(|x| x as f64).collect::<Vec<_>>()).unwrap();
+        let p2 = Dist::one_hot(State::new(7).unwrap()).mix(&Dist::uniform(), 0.5);
+        g.observe([1, 2, 3], Some(p1.clone())).unwrap();
+        g.observe([2, 3, 4], Some(p2.clone())).unwrap();
+        g.add_node([1, 2, 4]).unwrap();
+        assert_eq!(g.num_factors(), 1);
+        let m = g.propagate(&Method::Greedy).unwrap();
+        let want = default_table().compose(&p1, &p2);
+        let got = m.get([1, 2, 4]).unwrap();
+        for k in 0..20 {
+            assert!((got.probs()[k] - want.probs()[k]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn perm_links_join_each_pair_once() {
+        let mut g = TripletGraph::new(GraphParams {
+            auto_factors: false,
+            perm_links: true,
+        });
+        g.add_all_triplets(&[1, 2, 3]).unwrap();
+        assert_eq!(g.num_nodes(), 6);
+        assert_eq!(g.num_links(), 15);
+    }
+}

@@ -2,3 +2,5 @@
 
 mod dist;
 mod edc;
+mod compose;
+mod propagate;
