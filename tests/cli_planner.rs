@@ -5,7 +5,11 @@ use crate::common::{json, run};
 #[test]
 fn bench_pursuit_meets_tracking_targets() {
     let out = run(&["bench", "pursuit", "--seed", "1"], "");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v = json(&out);
     let paths = v["paths"].as_array().expect("paths");
     let names: Vec<&str> = paths.iter().map(|p| p["name"].as_str().unwrap()).collect();
@@ -24,5 +28,53 @@ fn bench_pursuit_meets_tracking_targets() {
 #[test]
 fn bench_pursuit_rejects_bad_dt() {
     let out = run(&["bench", "pursuit", "--dt", "0"], "");
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn bench_focused_bound_dominates() {
+    let args = [
+        "bench",
+        "focused",
+        "--instances",
+        "14",
+        "--mc-samples",
+        "200",
+        "--mc-scenarios",
+        "4",
+    ];
+    let out = run(&args, "");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v = json(&out);
+    let inst = v["instances"].as_array().expect("instances");
+    assert!(inst.len() >= 14);
+    for i in inst {
+        let g = i["greedy"].as_f64().unwrap();
+        let b = i["bound"].as_f64().unwrap();
+        assert!(g <= b + 1e-9, "{i}");
+        if let Some(bf) = i["brute"].as_f64() {
+            assert!(bf <= b + 1e-9 && g <= bf + 1e-9, "{i}");
+        }
+    }
+    let f = v["greedy_optimal_fraction"].as_f64().unwrap();
+    assert!((0.0..=1.0).contains(&f));
+    assert!(v["calibration"]["half_plane"].as_array().unwrap().len() == 7);
+    let again = run(&args, "");
+    let strip = |o: &std::process::Output| {
+        let mut v = json(o);
+        v["relaxation_50_ms"] = serde_json::Value::Null;
+        v["greedy_50_ms"] = serde_json::Value::Null;
+        v
+    };
+    assert_eq!(strip(&out), strip(&again));
+}
+
+#[test]
+fn bench_focused_rejects_zero_instances() {
+    let out = run(&["bench", "focused", "--instances", "0"], "");
     assert_eq!(out.status.code(), Some(2));
 }

@@ -6,6 +6,7 @@ pub mod belief;
 pub mod candidates;
 pub mod error;
 pub mod focused;
+pub mod focused_bench;
 pub mod gain;
 pub mod geom;
 pub mod nbv;
