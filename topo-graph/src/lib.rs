@@ -4,9 +4,11 @@
 
 pub mod collision;
 pub mod error;
+pub mod path;
 pub mod prm;
 pub mod tfg;
 pub mod visibility;
 
 pub use collision::{DiscChecker, ObstacleSet, Point, RayHit, ShapeId, ValidityChecker, Vector};
 pub use error::TopoError;
+pub use path::Path;

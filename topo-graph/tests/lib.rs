@@ -1,3 +1,5 @@
 //! Integration tests of `topo-graph` (one binary; one submodule per area).
 
 mod collision;
+mod prm_quality;
+mod worlds;
