@@ -68,6 +68,7 @@ fn bench_focused_bound_dominates() {
         let mut v = json(o);
         v["relaxation_50_ms"] = serde_json::Value::Null;
         v["greedy_50_ms"] = serde_json::Value::Null;
+        v["relaxation_50_dense_ms"] = serde_json::Value::Null;
         v
     };
     assert_eq!(strip(&out), strip(&again));

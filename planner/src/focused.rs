@@ -581,8 +581,60 @@ pub fn relaxation_bound(
     solve_relaxation(problem, settings, None)
 }
 
+/// Coordinates coupled by the prior or by a common measurement, as sorted components
+/// (union–find, O(m·d + d²)).
+fn components(problem: &SelectionProblem, d: usize) -> Vec<Vec<usize>> {
+    let mut parent: Vec<usize> = (0..d).collect();
+    fn find(p: &mut [usize], x: usize) -> usize {
+        let mut r = x;
+        while p[r] != r {
+            r = p[r];
+        }
+        let mut y = x;
+        while p[y] != r {
+            let n = p[y];
+            p[y] = r;
+            y = n;
+        }
+        r
+    }
+    let unite = |p: &mut Vec<usize>, a: usize, b: usize| {
+        let ra = find(p, a);
+        let rb = find(p, b);
+        if ra != rb {
+            p[ra.max(rb)] = ra.min(rb);
+        }
+    };
+    for r in 0..d {
+        for c in 0..r {
+            if problem.prior[(r, c)] != 0.0 || problem.prior[(c, r)] != 0.0 {
+                unite(&mut parent, r, c);
+            }
+        }
+    }
+    for a in &problem.factors {
+        let support: Vec<usize> = (0..d)
+            .filter(|&r| a.row(r).iter().any(|v| *v != 0.0))
+            .collect();
+        for w in support.windows(2) {
+            unite(&mut parent, w[0], w[1]);
+        }
+    }
+    let mut groups: std::collections::BTreeMap<usize, Vec<usize>> =
+        std::collections::BTreeMap::new();
+    for x in 0..d {
+        let r = find(&mut parent, x);
+        groups.entry(r).or_default().push(x);
+    }
+    groups.into_values().collect()
+}
+
 /// Solve the relaxation, optionally with the weights fixed (`fixed`), which makes the SOCP
 /// evaluate log det M(w) at those weights (used by the tests to check the formulation).
+///
+/// The information matrix is first split into the blocks of coordinates that the prior and
+/// the measurements couple (log det of a block-diagonal matrix is the sum over blocks), and
+/// the SOCP is built per block inside one solve: cones O(Σᵢ |block(i)|) instead of O(m·d).
 pub fn solve_relaxation(
     problem: &SelectionProblem,
     settings: &RelaxationSettings,
@@ -596,37 +648,68 @@ pub fn solve_relaxation(
         }
         check_finite("fixed", f)?;
     }
-    let h0 = problem
-        .prior
-        .clone()
-        .cholesky()
-        .ok_or_else(|| PlannerError::NotPositiveDefinite("prior".into()))?
-        .l();
-    // Design points: 0 = prior (H₀, weight 1), 1..=m the candidates.
-    let mut hs: Vec<&DMatrix<f64>> = Vec::with_capacity(m + 1);
-    hs.push(&h0);
-    for a in &problem.factors {
-        hs.push(a);
+    let comps = components(problem, d);
+    let mut comp_of = vec![0usize; d];
+    let mut pos = vec![0usize; d];
+    for (ci, c) in comps.iter().enumerate() {
+        for (k, &x) in c.iter().enumerate() {
+            comp_of[x] = ci;
+            pos[x] = k;
+        }
     }
-    let ls: Vec<usize> = hs.iter().map(|h| h.ncols()).collect();
-    // Variable layout.
-    let w_off = 0;
-    let mut z_off = vec![0usize; m + 1];
+    // Design points: (component, H restricted to the component's rows, weight index).
+    struct Design {
+        comp: usize,
+        h: DMatrix<f64>,
+        w: Option<usize>,
+    }
+    let mut designs: Vec<Design> = Vec::new();
+    for (ci, c) in comps.iter().enumerate() {
+        let block = DMatrix::from_fn(c.len(), c.len(), |r, q| problem.prior[(c[r], c[q])]);
+        let h0 = block
+            .cholesky()
+            .ok_or_else(|| PlannerError::NotPositiveDefinite("prior".into()))?
+            .l();
+        designs.push(Design {
+            comp: ci,
+            h: h0,
+            w: None,
+        });
+    }
+    for (i, a) in problem.factors.iter().enumerate() {
+        let Some(r0) = (0..d).find(|&r| a.row(r).iter().any(|v| *v != 0.0)) else {
+            continue; // a zero measurement carries no information
+        };
+        let ci = comp_of[r0];
+        let c = &comps[ci];
+        let h = DMatrix::from_fn(c.len(), a.ncols(), |r, q| a[(c[r], q)]);
+        designs.push(Design {
+            comp: ci,
+            h,
+            w: Some(i),
+        });
+    }
+    // Variable layout: w (m) | Z per design (l × |C|) | J per component (lower tri) | t | τ.
     let mut off = m;
-    for i in 0..=m {
-        z_off[i] = off;
-        off += ls[i] * d;
+    let mut z_off = Vec::with_capacity(designs.len());
+    for ds in &designs {
+        z_off.push(off);
+        off += ds.h.ncols() * comps[ds.comp].len();
     }
-    let zi = |i: usize, q: usize, j: usize| z_off[i] + q * d + j; // Z_i[q, j]
-    let j_off = off;
-    let tri = |r: usize, c: usize| j_off + r * (r + 1) / 2 + c; // J[r, c], r ≥ c
-    off += d * (d + 1) / 2;
-    let t_off = off;
-    let tij = |i: usize, j: usize| t_off + i * d + j;
-    off += (m + 1) * d;
+    let mut j_off = Vec::with_capacity(comps.len());
+    for c in &comps {
+        j_off.push(off);
+        off += c.len() * (c.len() + 1) / 2;
+    }
+    let mut t_off = Vec::with_capacity(designs.len());
+    for ds in &designs {
+        t_off.push(off);
+        off += comps[ds.comp].len();
+    }
     let tau_off = off;
     off += d;
     let nvar = off;
+    let jv = |ci: usize, r: usize, c: usize| j_off[ci] + r * (r + 1) / 2 + c; // r ≥ c (positions)
 
     let mut rows: Vec<usize> = Vec::new();
     let mut cols: Vec<usize> = Vec::new();
@@ -634,24 +717,19 @@ pub fn solve_relaxation(
     let mut b: Vec<f64> = Vec::new();
     let mut cones: Vec<SupportedConeT<f64>> = Vec::new();
     let mut row = 0usize;
-    let push = |r: usize,
-                c: usize,
-                v: f64,
-                rows: &mut Vec<usize>,
-                cols: &mut Vec<usize>,
-                vals: &mut Vec<f64>| {
+    let mut push = |r: usize, c: usize, v: f64| {
         if v != 0.0 {
             rows.push(r);
             cols.push(c);
             vals.push(v);
         }
     };
-    // Zero cone: Σ w = k (or w fixed), then Σ H_i Z_i − J = 0 (d² rows).
+    // Zero cone: Σ w = k (or w fixed), then per component Σ H_i Z_i − J = 0.
     let mut nzero = 0;
     match fixed {
         None => {
             for i in 0..m {
-                push(row, w_off + i, 1.0, &mut rows, &mut cols, &mut vals);
+                push(row, i, 1.0);
             }
             b.push(problem.k as f64);
             row += 1;
@@ -659,26 +737,32 @@ pub fn solve_relaxation(
         }
         Some(f) => {
             for (i, &fi) in f.iter().enumerate() {
-                push(row, w_off + i, 1.0, &mut rows, &mut cols, &mut vals);
+                push(row, i, 1.0);
                 b.push(fi);
                 row += 1;
                 nzero += 1;
             }
         }
     }
-    for r in 0..d {
-        for c in 0..d {
-            for (i, h) in hs.iter().enumerate() {
-                for q in 0..ls[i] {
-                    push(row, zi(i, q, c), h[(r, q)], &mut rows, &mut cols, &mut vals);
+    for (ci, c) in comps.iter().enumerate() {
+        let n = c.len();
+        for r in 0..n {
+            for cc in 0..n {
+                for (di, ds) in designs.iter().enumerate() {
+                    if ds.comp != ci {
+                        continue;
+                    }
+                    for q in 0..ds.h.ncols() {
+                        push(row, z_off[di] + q * n + cc, ds.h[(r, q)]);
+                    }
                 }
+                if r >= cc {
+                    push(row, jv(ci, r, cc), -1.0);
+                }
+                b.push(0.0);
+                row += 1;
+                nzero += 1;
             }
-            if r >= c {
-                push(row, tri(r, c), -1.0, &mut rows, &mut cols, &mut vals);
-            }
-            b.push(0.0);
-            row += 1;
-            nzero += 1;
         }
     }
     cones.push(SupportedConeT::ZeroConeT(nzero));
@@ -686,62 +770,68 @@ pub fn solve_relaxation(
     let mut nn = 0;
     if fixed.is_none() {
         for i in 0..m {
-            push(row, w_off + i, -1.0, &mut rows, &mut cols, &mut vals);
+            push(row, i, -1.0);
             b.push(0.0);
             row += 1;
-            push(row, w_off + i, 1.0, &mut rows, &mut cols, &mut vals);
+            push(row, i, 1.0);
             b.push(1.0);
             row += 1;
             nn += 2;
         }
     }
-    for j in 0..d {
-        push(row, tri(j, j), -1.0, &mut rows, &mut cols, &mut vals);
-        for i in 0..=m {
-            push(row, tij(i, j), 1.0, &mut rows, &mut cols, &mut vals);
+    for x in 0..d {
+        let ci = comp_of[x];
+        let px = pos[x];
+        push(row, jv(ci, px, px), -1.0);
+        for (di, ds) in designs.iter().enumerate() {
+            if ds.comp == ci {
+                push(row, t_off[di] + px, 1.0);
+            }
         }
         b.push(0.0);
         row += 1;
         nn += 1;
     }
     cones.push(SupportedConeT::NonnegativeConeT(nn));
-    // Rotated cones ‖Z_i e_j‖² ≤ t_ij w_i  ⇔  ‖(t − w, 2 z)‖ ≤ t + w.
-    for (i, &li) in ls.iter().enumerate() {
-        for j in 0..d {
-            // s0 = t + w
-            push(row, tij(i, j), -1.0, &mut rows, &mut cols, &mut vals);
-            if i == 0 {
-                b.push(1.0);
-            } else {
-                push(row, w_off + i - 1, -1.0, &mut rows, &mut cols, &mut vals);
-                b.push(0.0);
+    // Rotated cones ‖Z_i e_j‖² ≤ t_ij w_i  ⇔  ‖(t − w, 2 z)‖ ≤ t + w  (w = 1 for priors).
+    for (di, ds) in designs.iter().enumerate() {
+        let n = comps[ds.comp].len();
+        let l = ds.h.ncols();
+        for j in 0..n {
+            push(row, t_off[di] + j, -1.0);
+            match ds.w {
+                None => b.push(1.0),
+                Some(i) => {
+                    push(row, i, -1.0);
+                    b.push(0.0);
+                }
             }
             row += 1;
-            // s1 = t − w
-            push(row, tij(i, j), -1.0, &mut rows, &mut cols, &mut vals);
-            if i == 0 {
-                b.push(-1.0);
-            } else {
-                push(row, w_off + i - 1, 1.0, &mut rows, &mut cols, &mut vals);
-                b.push(0.0);
+            push(row, t_off[di] + j, -1.0);
+            match ds.w {
+                None => b.push(-1.0),
+                Some(i) => {
+                    push(row, i, 1.0);
+                    b.push(0.0);
+                }
             }
             row += 1;
-            for q in 0..li {
-                push(row, zi(i, q, j), -2.0, &mut rows, &mut cols, &mut vals);
+            for q in 0..l {
+                push(row, z_off[di] + q * n + j, -2.0);
                 b.push(0.0);
                 row += 1;
             }
-            cones.push(SupportedConeT::SecondOrderConeT(2 + li));
+            cones.push(SupportedConeT::SecondOrderConeT(2 + l));
         }
     }
-    // Exponential cones (τ_j, 1, J_jj): exp(τ_j) ≤ J_jj.
-    for j in 0..d {
-        push(row, tau_off + j, -1.0, &mut rows, &mut cols, &mut vals);
+    // Exponential cones (τ_x, 1, J_xx): exp(τ_x) ≤ J_xx.
+    for x in 0..d {
+        push(row, tau_off + x, -1.0);
         b.push(0.0);
         row += 1;
         b.push(1.0);
         row += 1;
-        push(row, tri(j, j), -1.0, &mut rows, &mut cols, &mut vals);
+        push(row, jv(comp_of[x], pos[x], pos[x]), -1.0);
         b.push(0.0);
         row += 1;
         cones.push(SupportedConeT::ExponentialConeT());
@@ -749,14 +839,15 @@ pub fn solve_relaxation(
     let a = CscMatrix::new_from_triplets(row, nvar, rows, cols, vals);
     let p = CscMatrix::zeros((nvar, nvar));
     let mut q = vec![0.0; nvar];
-    for j in 0..d {
-        q[tau_off + j] = -1.0;
+    for x in 0..d {
+        q[tau_off + x] = -1.0;
     }
     let st = DefaultSettings {
         verbose: false,
         max_iter: settings.max_iter,
         tol_gap_abs: settings.tol_gap,
         tol_gap_rel: settings.tol_gap,
+        tol_feas: settings.tol_gap.max(1e-10),
         ..DefaultSettings::default()
     };
     let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, st)
@@ -767,7 +858,7 @@ pub fn solve_relaxation(
     if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
         return Err(PlannerError::Solver(format!("status {status:?}")));
     }
-    let weights: Vec<f64> = (0..m).map(|i| sol.x[w_off + i].clamp(0.0, 1.0)).collect();
+    let weights: Vec<f64> = (0..m).map(|i| sol.x[i].clamp(0.0, 1.0)).collect();
     let solver_value = -sol.obj_val;
     let value_at_weights = problem.log_det(&weights);
     let bound = certified_bound(problem, &weights)?;
@@ -805,6 +896,7 @@ pub fn certified_bound(problem: &SelectionProblem, w: &[f64]) -> Result<f64, Pla
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::rngs::ChaCha8Rng;
 
     fn toy() -> SelectionProblem {
         let prior = DMatrix::from_row_slice(2, 2, &[1.0, 0.2, 0.2, 0.5]);
@@ -844,6 +936,35 @@ mod tests {
         assert!(bf.log_det <= r.bound + 1e-9);
         assert!((r.bound - r.solver_value).abs() < 1e-3, "{r:?}");
         assert!((p.subset_log_det(&bf.chosen) - bf.log_det).abs() < 1e-12);
+    }
+
+    #[test]
+    fn block_split_matches_dense_log_det() {
+        let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(3);
+        let mut p = crate::focused_bench::random_bearing_instance(&mut rng, 3, 12, 4, 0.5, 0.02);
+        let w: Vec<f64> = (0..12).map(|i| (i as f64 * 0.37).fract()).collect();
+        let r = solve_relaxation(&p, &RelaxationSettings::default(), Some(&w)).unwrap();
+        assert!(
+            (r.solver_value - p.log_det(&w)).abs() < 1e-4,
+            "{} vs {} ({})",
+            r.solver_value,
+            p.log_det(&w),
+            r.status
+        );
+        // Couple everything through the prior: one block.
+        p.prior[(0, 5)] = 0.1;
+        p.prior[(5, 0)] = 0.1;
+        let r = solve_relaxation(&p, &RelaxationSettings::default(), Some(&w)).unwrap();
+        assert!(
+            (r.solver_value - p.log_det(&w)).abs() < 1e-4,
+            "{} vs {} ({})",
+            r.solver_value,
+            p.log_det(&w),
+            r.status
+        );
+        let rb = relaxation_bound(&p, &RelaxationSettings::default()).unwrap();
+        let bf = brute_force_select(&p, 10_000).unwrap().unwrap();
+        assert!(bf.log_det <= rb.bound + 1e-9);
     }
 
     #[test]

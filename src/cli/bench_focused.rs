@@ -50,6 +50,7 @@ struct Out {
     gap_to_bound: [f64; 3],
     relaxation_50_ms: f64,
     relaxation_50_iterations: u32,
+    relaxation_50_dense_ms: f64,
     greedy_50_ms: f64,
     calibration: Calibration,
     seed: u64,
@@ -128,6 +129,22 @@ pub fn run(args: Args) -> CliResult {
             greedy_optimal: None,
         });
     }
+    // The same size with a prior that couples every coordinate (one dense block).
+    let mut t_dense = Vec::new();
+    for _ in 0..10 {
+        let mut p = random_bearing_instance(&mut rng, 3, 50, 10, 0.5, 1f64.to_radians());
+        let d = p.prior.nrows();
+        for r in 0..d {
+            for c in 0..d {
+                if r != c {
+                    p.prior[(r, c)] = 0.3;
+                }
+            }
+        }
+        let t0 = Instant::now();
+        relaxation_bound(&p, &settings).map_err(internal)?;
+        t_dense.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
     let judged: Vec<bool> = out.iter().filter_map(|i| i.greedy_optimal).collect();
     let frac = judged.iter().filter(|&&b| b).count() as f64 / judged.len().max(1) as f64;
     let never_above = out.iter().all(|i| i.greedy <= i.bound + 1e-9);
@@ -156,6 +173,7 @@ pub fn run(args: Args) -> CliResult {
         gap_to_bound: gap,
         relaxation_50_ms: pct(&mut t_relax, 0.5),
         relaxation_50_iterations: iters,
+        relaxation_50_dense_ms: pct(&mut t_dense, 0.5),
         greedy_50_ms: pct(&mut t_greedy, 0.5),
         calibration,
         seed: args.seed,
