@@ -9,8 +9,10 @@
 //!
 //! - [`exact`]: variable elimination over dense tensors with a min-fill order, run as a
 //!   two-pass sum-product on the bucket (clique) tree, so all marginals cost about three
-//!   eliminations. Refuses, before allocating anything, when the largest cluster would
-//!   exceed [`ExactParams::max_factor_entries`].
+//!   eliminations. Clusters are walked depth-first with pruning of zero products and never
+//!   stored; only messages over separators are. Refuses, before allocating anything, when
+//!   a message would exceed [`ExactParams::max_factor_entries`] or a cluster
+//!   [`ExactParams::max_cluster_entries`].
 //! - [`brute_force`]: enumeration of every joint assignment (for tests; tiny models only).
 //! - [`greedy`]: the seed's ISC-ordered single pass. Observed variables are sources; a
 //!   factor with one or two finished variables proposes, for each unfinished variable, the
@@ -56,15 +58,14 @@ fn normalize(p: &mut [f64]) -> f64 {
 
 /// A non-negative potential over 2 or 3 variables with `n` states each.
 ///
-/// Stored densely (row-major, the last variable fastest) and as a list of non-zeros,
-/// plus the sums over each single axis (used when one input is uniform).
+/// Stored densely (row-major, the last variable fastest), plus the sums over each single
+/// axis (used when one input is uniform).
 #[derive(Debug, Clone)]
 pub struct Potential {
     n: usize,
     arity: usize,
     dense: Vec<f64>,
-    nz_idx: Vec<[u16; 3]>,
-    nz_val: Vec<f64>,
+    nnz: usize,
     /// `axis_sum[p]`: the potential summed over axis `p`, row-major over the other axes
     /// (for arity 2 it is a vector of length `n`).
     axis_sum: Vec<Vec<f64>>,
@@ -98,31 +99,23 @@ impl Potential {
                 dense[i]
             )));
         }
-        let mut nz_idx = Vec::new();
-        let mut nz_val = Vec::new();
-        for (flat, &v) in dense.iter().enumerate() {
-            if v != 0.0 {
-                let idx = if arity == 3 {
-                    [
-                        (flat / (n * n)) as u16,
-                        ((flat / n) % n) as u16,
-                        (flat % n) as u16,
-                    ]
-                } else {
-                    [(flat / n) as u16, (flat % n) as u16, 0]
-                };
-                nz_idx.push(idx);
-                nz_val.push(v);
-            }
-        }
+        let nnz = dense.iter().filter(|&&v| v != 0.0).count();
         let mut axis_sum = Vec::with_capacity(arity);
         for p in 0..arity {
             let mut s = vec![0.0; n.pow(arity as u32 - 1)];
-            for (idx, &v) in nz_idx.iter().zip(&nz_val) {
+            for (flat, &v) in dense.iter().enumerate() {
+                if v == 0.0 {
+                    continue;
+                }
+                let idx = if arity == 3 {
+                    [flat / (n * n), (flat / n) % n, flat % n]
+                } else {
+                    [flat / n, flat % n, 0]
+                };
                 let mut o = 0usize;
                 for (q, &x) in idx.iter().enumerate().take(arity) {
                     if q != p {
-                        o = o * n + x as usize;
+                        o = o * n + x;
                     }
                 }
                 s[o] += v;
@@ -133,8 +126,7 @@ impl Potential {
             n,
             arity,
             dense,
-            nz_idx,
-            nz_val,
+            nnz,
             axis_sum,
         })
     }
@@ -156,25 +148,30 @@ impl Potential {
 
     /// Number of non-zero entries.
     pub fn nnz(&self) -> usize {
-        self.nz_val.len()
+        self.nnz
     }
 
     /// Unnormalised message to position `target`: `out[x_t] = Σ ψ(x)·Π_{p≠t} in_p(x_p)`,
     /// where `None` inputs are uniform (a constant factor, dropped). `out` has length `n`
     /// and is overwritten. The input at `target` is ignored.
     ///
-    /// Cost: `O(nnz)` when every other input is given, `O(n²)` when one of the two others
-    /// is uniform (ternary), `O(n)` when all others are uniform.
+    /// Cost: `O(n^arity)` dense multiply-adds (vectorised, zero inputs skipped) when every
+    /// other input is given, `O(n²)` when one of the two others is uniform (ternary),
+    /// `O(n)` when all others are uniform.
     pub fn message(&self, inputs: &[Option<&[f64]>], target: usize, out: &mut [f64]) {
         let n = self.n;
         out.iter_mut().for_each(|x| *x = 0.0);
-        let others: Vec<usize> = (0..self.arity).filter(|&p| p != target).collect();
-        let given: Vec<usize> = others
-            .iter()
-            .copied()
-            .filter(|&p| inputs[p].is_some())
-            .collect();
-        if given.is_empty() {
+        let mut oth = [0usize; 2];
+        let mut no = 0;
+        for p in 0..self.arity {
+            if p != target {
+                oth[no] = p;
+                no += 1;
+            }
+        }
+        let others = &oth[..no];
+        let ng = others.iter().filter(|&&p| inputs[p].is_some()).count();
+        if ng == 0 {
             // sum over all other axes
             if self.arity == 2 {
                 out.copy_from_slice(&self.axis_sum[others[0]]);
@@ -195,67 +192,157 @@ impl Potential {
             }
             return;
         }
-        if self.arity == 3 && given.len() == 1 {
-            let g = given[0];
-            let u = others.iter().copied().find(|&p| p != g).unwrap_or(g);
+        if self.arity == 3 && ng == 1 {
+            let (g, u) = if inputs[others[0]].is_some() {
+                (others[0], others[1])
+            } else {
+                (others[1], others[0])
+            };
             let input = inputs[g].unwrap_or(&[]);
             let s = &self.axis_sum[u]; // matrix over (g, target) in increasing axis order
             if g < target {
                 for (x, &w) in input.iter().enumerate().take(n) {
                     if w != 0.0 {
-                        let row = &s[x * n..(x + 1) * n];
-                        for (o, &v) in out.iter_mut().zip(row) {
-                            *o += w * v;
-                        }
+                        axpy(out, w, &s[x * n..(x + 1) * n]);
                     }
                 }
             } else {
                 for (y, o) in out.iter_mut().enumerate().take(n) {
-                    let row = &s[y * n..(y + 1) * n];
-                    *o = row.iter().zip(input).map(|(v, w)| v * w).sum();
+                    *o = dot(&s[y * n..(y + 1) * n], input);
                 }
             }
             return;
         }
-        // every other input given: sweep the non-zeros
+        let d = &self.dense;
         if self.arity == 2 {
-            let o = others[0];
-            let input = inputs[o].unwrap_or(&[]);
-            for (idx, &v) in self.nz_idx.iter().zip(&self.nz_val) {
-                out[idx[target] as usize] += v * input[idx[o] as usize];
+            let input = inputs[others[0]].unwrap_or(&[]);
+            if target == 1 {
+                for (i, &w) in input.iter().enumerate().take(n) {
+                    if w != 0.0 {
+                        axpy(out, w, &d[i * n..(i + 1) * n]);
+                    }
+                }
+            } else {
+                for (i, o) in out.iter_mut().enumerate().take(n) {
+                    *o = dot(&d[i * n..(i + 1) * n], input);
+                }
             }
-        } else {
-            let (o1, o2) = (others[0], others[1]);
-            let (in1, in2) = (inputs[o1].unwrap_or(&[]), inputs[o2].unwrap_or(&[]));
-            for (idx, &v) in self.nz_idx.iter().zip(&self.nz_val) {
-                out[idx[target] as usize] += v * in1[idx[o1] as usize] * in2[idx[o2] as usize];
+            return;
+        }
+        let none: &[f64] = &[];
+        let (a, b, c) = (
+            inputs[0].unwrap_or(none),
+            inputs[1].unwrap_or(none),
+            inputs[2].unwrap_or(none),
+        );
+        match target {
+            2 => {
+                for (i, &ai) in a.iter().enumerate().take(n) {
+                    if ai == 0.0 {
+                        continue;
+                    }
+                    for (j, &bj) in b.iter().enumerate().take(n) {
+                        let w = ai * bj;
+                        if w != 0.0 {
+                            let r = (i * n + j) * n;
+                            axpy(out, w, &d[r..r + n]);
+                        }
+                    }
+                }
+            }
+            0 => {
+                for (i, o) in out.iter_mut().enumerate().take(n) {
+                    let mut acc = 0.0;
+                    for (j, &bj) in b.iter().enumerate().take(n) {
+                        if bj != 0.0 {
+                            let r = (i * n + j) * n;
+                            acc += bj * dot(&d[r..r + n], c);
+                        }
+                    }
+                    *o = acc;
+                }
+            }
+            _ => {
+                for (i, &ai) in a.iter().enumerate().take(n) {
+                    if ai == 0.0 {
+                        continue;
+                    }
+                    for (j, o) in out.iter_mut().enumerate().take(n) {
+                        let r = (i * n + j) * n;
+                        *o += ai * dot(&d[r..r + n], c);
+                    }
+                }
             }
         }
     }
 
     /// All three (or two) messages at once from full inputs:
-    /// `outs[t][x_t] = Σ ψ(x)·Π_{p≠t} in_p(x_p)`. `O(nnz)`.
+    /// `outs[t][x_t] = Σ ψ(x)·Π_{p≠t} in_p(x_p)`. `O(n^arity)` dense multiply-adds.
     pub fn messages_all(&self, inputs: &[&[f64]], outs: &mut [Vec<f64>]) {
+        let n = self.n;
         for o in outs.iter_mut() {
             o.iter_mut().for_each(|x| *x = 0.0);
         }
+        let d = &self.dense;
         if self.arity == 2 {
             let (a, b) = (inputs[0], inputs[1]);
-            for (idx, &v) in self.nz_idx.iter().zip(&self.nz_val) {
-                let (i, j) = (idx[0] as usize, idx[1] as usize);
-                outs[0][i] += v * b[j];
-                outs[1][j] += v * a[i];
+            let (o0, o1) = outs.split_at_mut(1);
+            for i in 0..n {
+                let row = &d[i * n..(i + 1) * n];
+                o0[0][i] = dot(row, b);
+                if a[i] != 0.0 {
+                    axpy(&mut o1[0], a[i], row);
+                }
             }
         } else {
             let (a, b, c) = (inputs[0], inputs[1], inputs[2]);
-            for (idx, &v) in self.nz_idx.iter().zip(&self.nz_val) {
-                let (i, j, k) = (idx[0] as usize, idx[1] as usize, idx[2] as usize);
-                outs[0][i] += v * b[j] * c[k];
-                outs[1][j] += v * a[i] * c[k];
-                outs[2][k] += v * a[i] * b[j];
+            let (o0, rest) = outs.split_at_mut(1);
+            let (o1, o2) = rest.split_at_mut(1);
+            let (o0, o1, o2) = (&mut o0[0], &mut o1[0], &mut o2[0]);
+            for i in 0..n {
+                for j in 0..n {
+                    let r = (i * n + j) * n;
+                    let row = &d[r..r + n];
+                    let dc = dot(row, c);
+                    o0[i] += b[j] * dc;
+                    o1[j] += a[i] * dc;
+                    let w = a[i] * b[j];
+                    if w != 0.0 {
+                        axpy(o2, w, row);
+                    }
+                }
             }
         }
     }
+}
+
+/// `out += w · x` (vectorisable).
+#[inline]
+fn axpy(out: &mut [f64], w: f64, x: &[f64]) {
+    for (o, &v) in out.iter_mut().zip(x) {
+        *o += w * v;
+    }
+}
+
+/// Dot product with four independent accumulators (vectorisable).
+#[inline]
+fn dot(x: &[f64], y: &[f64]) -> f64 {
+    let len = x.len().min(y.len());
+    let (x, y) = (&x[..len], &y[..len]);
+    let mut acc = [0.0; 4];
+    let xc = x.chunks_exact(4);
+    let yc = y.chunks_exact(4);
+    let (xr, yr) = (xc.remainder(), yc.remainder());
+    for (a, b) in xc.zip(yc) {
+        for l in 0..4 {
+            acc[l] += a[l] * b[l];
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for (a, b) in xr.iter().zip(yr) {
+        s += a * b;
+    }
+    s
 }
 
 /// One factor: the variables it joins (in the potential's axis order) and its potential.
@@ -704,15 +791,20 @@ pub fn decay(model: &Model, initial: &[Option<f64>], alpha: f64) -> Result<Decay
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct ExactParams {
-    /// Largest dense intermediate factor (cluster) allowed, in entries (`n^|cluster|`).
-    /// Default `2^25` (≈ 33 M entries, 256 MB of f64).
+    /// Largest dense intermediate factor that may be stored (a message over a separator),
+    /// in entries. Bounds memory: default `2^25` (≈ 33 M entries, 256 MB of f64).
     pub max_factor_entries: u64,
+    /// Largest cluster (`n^|cluster|` joint assignments) whose product may be enumerated.
+    /// Clusters are never stored, only walked depth-first with zero pruning, so this
+    /// bounds time, not memory. Default `20^7` ≈ 1.3·10⁹.
+    pub max_cluster_entries: u64,
 }
 
 impl Default for ExactParams {
     fn default() -> Self {
         ExactParams {
             max_factor_entries: 1 << 25,
+            max_cluster_entries: 1_280_000_000,
         }
     }
 }
@@ -838,7 +930,10 @@ fn normalize_tensor(t: &mut Tensor) -> Result<(), QmapError> {
 
 /// Min-fill elimination order with the clusters it creates; fails as soon as a cluster
 /// exceeds `limit` entries. `O(V² · d²)` with `d` the largest cluster.
-fn min_fill_order(model: &Model, limit: u64) -> Result<(Vec<usize>, Vec<Vec<usize>>), QmapError> {
+fn min_fill_order(
+    model: &Model,
+    params: &ExactParams,
+) -> Result<(Vec<usize>, Vec<Vec<usize>>), QmapError> {
     let nv = model.num_vars();
     let mut nb: Vec<std::collections::BTreeSet<usize>> = vec![Default::default(); nv];
     for f in &model.factors {
@@ -872,12 +967,20 @@ fn min_fill_order(model: &Model, limit: u64) -> Result<(Vec<usize>, Vec<Vec<usiz
         }
         let Some((_, _, v)) = best else { break };
         let ns: Vec<usize> = nb[v].iter().copied().collect();
-        let size = (model.n as u128).saturating_pow(ns.len() as u32 + 1);
-        if size > limit as u128 {
+        let stored = (model.n as u128).saturating_pow(ns.len() as u32);
+        if stored > params.max_factor_entries as u128 {
             return Err(QmapError::TooLarge {
-                needed: size,
+                needed: stored,
+                vars: ns.len(),
+                limit: params.max_factor_entries as u128,
+            });
+        }
+        let walked = stored.saturating_mul(model.n as u128);
+        if walked > params.max_cluster_entries as u128 {
+            return Err(QmapError::TooLarge {
+                needed: walked,
                 vars: ns.len() + 1,
-                limit: limit as u128,
+                limit: params.max_cluster_entries as u128,
             });
         }
         for &a in &ns {
@@ -897,10 +1000,20 @@ fn min_fill_order(model: &Model, limit: u64) -> Result<(Vec<usize>, Vec<Vec<usiz
     Ok((order, clusters))
 }
 
+/// Size of the largest cluster the min-fill order of [`exact`] would walk:
+/// `(variables, entries = n^variables)`. Errors with [`QmapError::TooLarge`] past the
+/// limits of `params` (it stops there). `O(V² · d²)`, no tensor allocated.
+pub fn exact_cost(model: &Model, params: &ExactParams) -> Result<(usize, u128), QmapError> {
+    let (_, clusters) = min_fill_order(model, params)?;
+    let w = clusters.iter().map(Vec::len).max().unwrap_or(0);
+    Ok((w, (model.n as u128).saturating_pow(w as u32)))
+}
+
 /// Exact marginals of `P(x) ∝ Π priors · Π ψ_f` (see the module docs).
 ///
-/// Errors: [`QmapError::TooLarge`] when the min-fill order needs a cluster larger than
-/// `params.max_factor_entries` (checked before any tensor is allocated);
+/// Errors: [`QmapError::TooLarge`] when the min-fill order needs a stored message larger
+/// than `params.max_factor_entries` or a cluster larger than `params.max_cluster_entries`
+/// (checked before any tensor is allocated);
 /// [`QmapError::Inconsistent`] when the joint is zero everywhere.
 ///
 /// Complexity `O(V · n^w · k)` with `w` the largest cluster size and `k` the inputs per
@@ -908,7 +1021,7 @@ fn min_fill_order(model: &Model, limit: u64) -> Result<(Vec<usize>, Vec<Vec<usiz
 pub fn exact(model: &Model, params: &ExactParams) -> Result<Marginals, QmapError> {
     let n = model.n;
     let nv = model.num_vars();
-    let (order, clusters) = min_fill_order(model, params.max_factor_entries)?;
+    let (order, clusters) = min_fill_order(model, params)?;
     let mut pos_of = vec![0usize; nv];
     for (t, &v) in order.iter().enumerate() {
         pos_of[v] = t;
@@ -1390,7 +1503,8 @@ mod tests {
         let r = exact(
             &m,
             &ExactParams {
-                max_factor_entries: 4,
+                max_factor_entries: 2,
+                ..ExactParams::default()
             },
         );
         assert!(matches!(r, Err(QmapError::TooLarge { .. })));

@@ -97,6 +97,7 @@ fn exact_refuses_beyond_the_limit_without_allocating() {
     g.add_all_triplets(&[1, 2, 3, 4, 5, 6]).unwrap();
     let r = g.propagate(&Method::Exact(ExactParams {
         max_factor_entries: 1 << 20,
+        ..ExactParams::default()
     }));
     assert!(
         matches!(r, Err(qmap::error::QmapError::TooLarge { .. })),

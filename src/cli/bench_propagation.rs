@@ -1,14 +1,311 @@
-//! `qexplore bench_propagation` (being written; see INTERFACE.md).
+//! `qexplore bench propagation [--seed N]`: approximate propagation methods against the
+//! exact marginals on random small triplet graphs, plus scaling tables.
 
-use super::{CliError, CliResult};
+use std::time::Instant;
 
-/// Arguments of this subcommand.
+use qmap::dist::Dist;
+use qmap::edc::{NUM_STATES, classify};
+use qmap::graph::{GraphParams, Method, TripletGraph, TripletId};
+use qmap::propagate::{BpParams, ExactParams, exact_cost, kl_divergence};
+use rand::rngs::ChaCha8Rng;
+use rand::{RngExt, SeedableRng};
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+use super::{CliError, CliResult, emit_json};
+
+/// Arguments of `qexplore bench propagation`.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Seed of the random graphs.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Number of random graphs compared against exact.
+    #[arg(long, default_value_t = 40)]
+    pub graphs: usize,
+    /// Largest landmark count of the greedy scaling table (all ordered triplets).
+    #[arg(long, default_value_t = 15)]
+    pub max_landmarks: u32,
+    /// Largest 4-landmark graph (in ordered triplets) of the exact timing table.
+    #[arg(long, default_value_t = 22)]
+    pub max_exact_nodes: usize,
+}
+
+#[derive(Serialize)]
+struct MethodStats {
+    max_abs: [f64; 3],
+    kl: [f64; 3],
+    kl_unobserved: [f64; 3],
+    argmax_agree: f64,
+    ms: f64,
+}
+
+#[derive(Serialize)]
+struct ScalingRow {
+    landmarks: u32,
+    nodes: usize,
+    factors: usize,
+    observed: usize,
+    greedy_ms: f64,
+    decay_ms: f64,
+}
+
+#[derive(Serialize)]
+struct ExactRow {
+    landmarks: u32,
+    nodes: usize,
+    factors: usize,
+    largest_cluster_vars: usize,
+    exact_ms: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    refused: Option<String>,
+}
+
+#[derive(Serialize)]
+struct Out {
+    seed: u64,
+    graphs: usize,
+    nodes_compared: usize,
+    methods: BTreeMap<String, MethodStats>,
+    exact_ms: f64,
+    scaling: Vec<ScalingRow>,
+    exact_scaling: Vec<ExactRow>,
+}
+
+fn pct(v: &mut [f64]) -> [f64; 3] {
+    if v.is_empty() {
+        return [0.0; 3];
+    }
+    v.sort_by(f64::total_cmp);
+    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
+    [at(0.5), at(0.9), v[v.len() - 1]]
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    pct(v)[0]
+}
+
+/// Every ordered triplet of landmarks `1..=l`.
+fn all_triplets(l: u32) -> Vec<TripletId> {
+    let mut out = Vec::new();
+    for a in 1..=l {
+        for b in 1..=l {
+            for c in 1..=l {
+                if a != b && a != c && b != c {
+                    out.push([a, b, c]);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// A graph over landmarks `1..=l` with `nodes` random ordered triplets; each observed
+/// with probability `p_obs` by a noisy estimate peaked at the true state of random
+/// landmark positions (so priors and factors are consistent).
+fn random_graph(rng: &mut ChaCha8Rng, l: u32, nodes: usize, p_obs: f64) -> TripletGraph {
+    let pos: Vec<[f64; 2]> = (0..l)
+        .map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)])
+        .collect();
+    let mut ids = all_triplets(l);
+    for i in (1..ids.len()).rev() {
+        let j = rng.random_range(0..=i);
+        ids.swap(i, j);
+    }
+    ids.truncate(nodes);
+    let mut g = TripletGraph::new(GraphParams::default());
+    for &id in &ids {
+        // ids are distinct landmarks: add_node cannot fail
+        let _ = g.add_node(id);
+    }
+    for &id in &ids {
+        if rng.random::<f64>() < p_obs {
+            let p = |x: u32| pos[x as usize - 1];
+            let Ok(s) = classify(p(id[0]), p(id[1]), p(id[2])) else {
+                continue;
+            };
+            let sharp = rng.random_range(0.5..3.0);
+            let w: Vec<f64> = (0..NUM_STATES)
+                .map(|k| rng.random::<f64>() * 0.3 + if k == s.index() { sharp } else { 0.0 })
+                .collect();
+            if let Ok(d) = Dist::from_weights(&w) {
+                let _ = g.observe(id, Some(d));
+            }
+        }
+    }
+    g
+}
+
+fn ms_since(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
 
 /// Run the subcommand.
-pub fn run(_args: Args) -> CliResult {
-    Err(CliError::Internal(anyhow::anyhow!(
-        "`bench_propagation` is not available in this build yet"
-    )))
+pub fn run(args: Args) -> CliResult {
+    if args.graphs == 0 {
+        return Err(CliError::bad("--graphs must be at least 1"));
+    }
+    if !(4..=30).contains(&args.max_landmarks) {
+        return Err(CliError::bad("--max-landmarks must be in 4..=30"));
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
+    let exact_params = ExactParams::default();
+    let methods: [(&str, Method); 2] = [
+        ("greedy", Method::Greedy),
+        ("bp", Method::LoopyBp(BpParams::default())),
+    ];
+    struct Acc {
+        max_abs: Vec<f64>,
+        kl: Vec<f64>,
+        kl_un: Vec<f64>,
+        agree: usize,
+        ms: Vec<f64>,
+    }
+    let mut accs: Vec<Acc> = methods
+        .iter()
+        .map(|_| Acc {
+            max_abs: Vec::new(),
+            kl: Vec::new(),
+            kl_un: Vec::new(),
+            agree: 0,
+            ms: Vec::new(),
+        })
+        .collect();
+    let mut exact_ms = Vec::new();
+    let mut compared = 0usize;
+    let mut done = 0usize;
+    let mut attempts = 0usize;
+    while done < args.graphs {
+        attempts += 1;
+        if attempts > args.graphs * 20 {
+            return Err(CliError::Internal(anyhow::anyhow!(
+                "could not draw enough consistent random graphs"
+            )));
+        }
+        let nodes = rng.random_range(6..=14);
+        let g = random_graph(&mut rng, 4, nodes, 0.4);
+        if g.num_factors() == 0 {
+            continue;
+        }
+        let t = Instant::now();
+        let ex = match g.propagate(&Method::Exact(exact_params)) {
+            Ok(e) => e,
+            Err(_) => continue, // inconsistent or too large: draw another
+        };
+        exact_ms.push(ms_since(t));
+        done += 1;
+        compared += ex.ids.len();
+        for (acc, (_, m)) in accs.iter_mut().zip(&methods) {
+            let t = Instant::now();
+            let ap = g
+                .propagate(m)
+                .map_err(|e| CliError::Internal(anyhow::anyhow!(e)))?;
+            acc.ms.push(ms_since(t));
+            let mut worst: f64 = 0.0;
+            for v in 0..ex.ids.len() {
+                let (pe, pa) = (ex.dists[v].probs(), ap.dists[v].probs());
+                for k in 0..NUM_STATES {
+                    worst = worst.max((pe[k] - pa[k]).abs());
+                }
+                let kl = kl_divergence(pe, pa);
+                acc.kl.push(kl);
+                if !ex.observed[v] {
+                    acc.kl_un.push(kl);
+                }
+                if ex.dists[v].argmax() == ap.dists[v].argmax() {
+                    acc.agree += 1;
+                }
+            }
+            acc.max_abs.push(worst);
+        }
+    }
+    let mut out_methods = BTreeMap::new();
+    for (acc, (name, _)) in accs.iter_mut().zip(&methods) {
+        out_methods.insert(
+            name.to_string(),
+            MethodStats {
+                max_abs: pct(&mut acc.max_abs),
+                kl: pct(&mut acc.kl),
+                kl_unobserved: pct(&mut acc.kl_un),
+                argmax_agree: acc.agree as f64 / compared.max(1) as f64,
+                ms: median(&mut acc.ms),
+            },
+        );
+    }
+    // greedy / decay scaling: all ordered triplets of L landmarks, 30 % observed
+    let mut scaling = Vec::new();
+    let mut ls: Vec<u32> = [5, 8, 10, 12, 15, 20, 25, 30]
+        .into_iter()
+        .filter(|&l| l <= args.max_landmarks)
+        .collect();
+    if !ls.contains(&args.max_landmarks) {
+        ls.push(args.max_landmarks);
+    }
+    for l in ls {
+        let n = (l * (l - 1) * (l - 2)) as usize;
+        let g = random_graph(&mut rng, l, n, 0.3);
+        let observed = g
+            .node_ids()
+            .iter()
+            .filter(|&&id| matches!(g.estimate(id), Ok(Some(_))))
+            .count();
+        let mut gms = Vec::new();
+        let mut dms = Vec::new();
+        for _ in 0..3 {
+            let t = Instant::now();
+            g.propagate(&Method::Greedy)
+                .map_err(|e| CliError::Internal(anyhow::anyhow!(e)))?;
+            gms.push(ms_since(t));
+            let t = Instant::now();
+            g.decay(0.5, &[])
+                .map_err(|e| CliError::Internal(anyhow::anyhow!(e)))?;
+            dms.push(ms_since(t));
+        }
+        scaling.push(ScalingRow {
+            landmarks: l,
+            nodes: g.num_nodes(),
+            factors: g.num_factors(),
+            observed,
+            greedy_ms: median(&mut gms),
+            decay_ms: median(&mut dms),
+        });
+    }
+    // exact on 4-landmark graphs of growing size (the GTSAM comparison: 20 nodes)
+    let mut exact_scaling = Vec::new();
+    for nodes in [8usize, 12, 16, 18, 20, 22, 24]
+        .into_iter()
+        .filter(|&k| k <= args.max_exact_nodes)
+    {
+        for _ in 0..3 {
+            let g = random_graph(&mut rng, 4, nodes, 0.4);
+            let m = g
+                .model()
+                .map_err(|e| CliError::Internal(anyhow::anyhow!(e)))?;
+            let big = ExactParams {
+                max_factor_entries: u64::MAX,
+                max_cluster_entries: u64::MAX,
+            };
+            let (w, _) = exact_cost(&m, &big).unwrap_or((0, 0));
+            let t = Instant::now();
+            let r = g.propagate(&Method::Exact(exact_params));
+            let ms = ms_since(t);
+            exact_scaling.push(ExactRow {
+                landmarks: 4,
+                nodes: g.num_nodes(),
+                factors: g.num_factors(),
+                largest_cluster_vars: w,
+                exact_ms: r.as_ref().ok().map(|_| ms),
+                refused: r.as_ref().err().map(|e| e.to_string()),
+            });
+        }
+    }
+    emit_json(&Out {
+        seed: args.seed,
+        graphs: args.graphs,
+        nodes_compared: compared,
+        methods: out_methods,
+        exact_ms: median(&mut exact_ms),
+        scaling,
+        exact_scaling,
+    })
 }
