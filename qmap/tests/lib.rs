@@ -1,6 +1,7 @@
 //! Integration tests of `qmap` (one binary; one submodule per area).
 
+mod compose;
 mod dist;
 mod edc;
-mod compose;
+mod estimate;
 mod propagate;
