@@ -117,9 +117,13 @@ impl StateSampler {
     /// box is negligible). Expected `O(1)` proposals.
     pub fn sample(&self, rng: &mut ChaCha8Rng, max_tries: u32) -> Option<[f64; 2]> {
         let [x0, x1, y0, y1] = self.rect;
+        const SCALE: f64 = 1.0 / 4_294_967_296.0; // 2^-32
         for _ in 0..max_tries {
-            let x = x0 + (x1 - x0) * rng.random::<f64>();
-            let y = y0 + (y1 - y0) * rng.random::<f64>();
+            // both coordinates from one 64-bit draw (32 bits each: a grid of 2^-32 of
+            // the rectangle, far below any Monte Carlo error here)
+            let r = rng.random::<u64>();
+            let x = x0 + (x1 - x0) * ((r >> 32) as f64 * SCALE);
+            let y = y0 + (y1 - y0) * ((r & 0xFFFF_FFFF) as f64 * SCALE);
             if classify_frame(x, y) == self.state {
                 return Some([x, y]);
             }

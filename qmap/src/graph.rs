@@ -14,6 +14,26 @@
 //! [`TripletGraph::model`] turns the graph into a generic [`Model`] (variable `v` = the
 //! `v`-th triplet added) for the methods of [`crate::propagate`];
 //! [`TripletGraph::propagate`] and [`TripletGraph::decay`] wrap that.
+//!
+//! ```
+//! use qmap::dist::Dist;
+//! use qmap::edc::State;
+//! use qmap::graph::{Method, TripletGraph};
+//!
+//! let mut g = TripletGraph::default(); // composition factors added automatically
+//! g.observe([1, 2, 3], Some(Dist::one_hot(State::new(3)?)))?;
+//! g.observe([2, 3, 4], Some(Dist::one_hot(State::new(5)?)))?;
+//! g.add_node([1, 2, 4])?; // completes the factor of (1, 2, 3, 4)
+//! assert_eq!(g.num_factors(), 1);
+//!
+//! let m = g.propagate(&Method::Greedy)?;
+//! let composed = m.get([1, 2, 4]).unwrap();
+//! assert!(composed.isc() > 0.0);
+//!
+//! // composition levels (decay model, α = 0.5): two certain parents give 0.75
+//! assert_eq!(g.decay(0.5, &[])?, vec![1.0, 1.0, 0.75]);
+//! # Ok::<(), qmap::error::QmapError>(())
+//! ```
 
 use std::collections::{BTreeSet, HashMap, HashSet};
 use std::sync::Arc;

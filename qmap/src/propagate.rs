@@ -26,7 +26,6 @@
 //!   same factors: the better approximate method (it also revises observed variables and
 //!   uses every factor, not a single best path).
 
-use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use std::sync::Arc;
 
@@ -66,6 +65,9 @@ pub struct Potential {
     arity: usize,
     dense: Vec<f64>,
     nnz: usize,
+    /// Per row of the last axis (ternary: per `(i, j)`; pairwise: per `i`), the
+    /// half-open range `[lo, hi)` holding all its non-zeros (empty rows: `lo = hi`).
+    span: Vec<(u16, u16)>,
     /// `axis_sum[p]`: the potential summed over axis `p`, row-major over the other axes
     /// (for arity 2 it is a vector of length `n`).
     axis_sum: Vec<Vec<f64>>,
@@ -100,6 +102,14 @@ impl Potential {
             )));
         }
         let nnz = dense.iter().filter(|&&v| v != 0.0).count();
+        let span: Vec<(u16, u16)> = dense
+            .chunks(n)
+            .map(|row| {
+                let lo = row.iter().position(|&v| v != 0.0).unwrap_or(0);
+                let hi = row.iter().rposition(|&v| v != 0.0).map_or(lo, |h| h + 1);
+                (lo as u16, hi as u16)
+            })
+            .collect();
         let mut axis_sum = Vec::with_capacity(arity);
         for p in 0..arity {
             let mut s = vec![0.0; n.pow(arity as u32 - 1)];
@@ -127,6 +137,7 @@ impl Potential {
             arity,
             dense,
             nnz,
+            span,
             axis_sum,
         })
     }
@@ -235,6 +246,7 @@ impl Potential {
             inputs[1].unwrap_or(none),
             inputs[2].unwrap_or(none),
         );
+        let sp = &self.span;
         match target {
             2 => {
                 for (i, &ai) in a.iter().enumerate().take(n) {
@@ -243,9 +255,10 @@ impl Potential {
                     }
                     for (j, &bj) in b.iter().enumerate().take(n) {
                         let w = ai * bj;
-                        if w != 0.0 {
-                            let r = (i * n + j) * n;
-                            axpy(out, w, &d[r..r + n]);
+                        let r = i * n + j;
+                        let (lo, hi) = (sp[r].0 as usize, sp[r].1 as usize);
+                        if w != 0.0 && lo < hi {
+                            axpy(&mut out[lo..hi], w, &d[r * n + lo..r * n + hi]);
                         }
                     }
                 }
@@ -254,9 +267,10 @@ impl Potential {
                 for (i, o) in out.iter_mut().enumerate().take(n) {
                     let mut acc = 0.0;
                     for (j, &bj) in b.iter().enumerate().take(n) {
-                        if bj != 0.0 {
-                            let r = (i * n + j) * n;
-                            acc += bj * dot(&d[r..r + n], c);
+                        let r = i * n + j;
+                        let (lo, hi) = (sp[r].0 as usize, sp[r].1 as usize);
+                        if bj != 0.0 && lo < hi {
+                            acc += bj * dot(&d[r * n + lo..r * n + hi], &c[lo..hi]);
                         }
                     }
                     *o = acc;
@@ -268,8 +282,11 @@ impl Potential {
                         continue;
                     }
                     for (j, o) in out.iter_mut().enumerate().take(n) {
-                        let r = (i * n + j) * n;
-                        *o += ai * dot(&d[r..r + n], c);
+                        let r = i * n + j;
+                        let (lo, hi) = (sp[r].0 as usize, sp[r].1 as usize);
+                        if lo < hi {
+                            *o += ai * dot(&d[r * n + lo..r * n + hi], &c[lo..hi]);
+                        }
                     }
                 }
             }
@@ -557,36 +574,35 @@ pub struct Marginals {
 // greedy
 // ------------------------------------------------------------------------------------
 
-#[derive(Debug, Clone, Copy)]
-struct Cand {
-    score: f64,
-    var: u32,
-    factor: u32,
-    pos: u8,
-    stamp: u32,
+/// Heap key of a candidate: score bits (non-negative f64 bits order like the values),
+/// then the lowest variable, then the lowest slot `factor·3 + position` first.
+#[inline]
+fn cand_key(score: f64, var: u32, slot: u32) -> u128 {
+    let sc = if score > 0.0 { score } else { 0.0 };
+    ((sc.to_bits() as u128) << 64) | (((!var) as u128) << 32) | ((!slot) as u128)
 }
 
-impl PartialEq for Cand {
-    fn eq(&self, o: &Self) -> bool {
-        self.cmp(o) == Ordering::Equal
-    }
+#[inline]
+fn cand_unpack(key: u128) -> (u64, usize, usize) {
+    (
+        (key >> 64) as u64,
+        !((key >> 32) as u32) as usize,
+        !(key as u32) as usize,
+    )
 }
-impl Eq for Cand {}
-impl PartialOrd for Cand {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
+
+/// A slot score that never matches a real one (scores are finite, ≥ 0).
+const NO_SCORE: u64 = u64::MAX;
+
+fn check_slots(model: &Model) -> Result<(), QmapError> {
+    if model.factors.len() >= (u32::MAX / 3) as usize || model.num_vars() >= u32::MAX as usize {
+        return Err(QmapError::InvalidModel(format!(
+            "too many factors ({}) or variables ({}) for the candidate queue",
+            model.factors.len(),
+            model.num_vars()
+        )));
     }
-}
-impl Ord for Cand {
-    // max-heap: highest score first; ties to the lowest variable, factor, position
-    fn cmp(&self, o: &Self) -> Ordering {
-        self.score
-            .total_cmp(&o.score)
-            .then_with(|| o.var.cmp(&self.var))
-            .then_with(|| o.factor.cmp(&self.factor))
-            .then_with(|| o.pos.cmp(&self.pos))
-            .then_with(|| o.stamp.cmp(&self.stamp))
-    }
+    Ok(())
 }
 
 /// The seed's greedy single pass (see the module docs).
@@ -606,8 +622,9 @@ pub fn greedy(model: &Model) -> Result<Marginals, QmapError> {
         .map(|v| model.priors[v].clone().unwrap_or_else(|| model.uniform()))
         .collect();
     let mut done: Vec<bool> = model.priors.iter().map(|p| p.is_some()).collect();
-    let mut stamps = vec![0u32; model.factors.len() * 3];
-    let mut heap = BinaryHeap::new();
+    check_slots(model)?;
+    let mut slot_score = vec![NO_SCORE; model.factors.len() * 3];
+    let mut heap: BinaryHeap<u128> = BinaryHeap::new();
     let mut buf = vec![0.0; n];
 
     // evaluate the candidate of (factor, pos) into buf; returns ISC or None
@@ -631,8 +648,8 @@ pub fn greedy(model: &Model) -> Result<Marginals, QmapError> {
     let push_factor = |f: usize,
                        marg: &[Vec<f64>],
                        done: &[bool],
-                       stamps: &mut [u32],
-                       heap: &mut BinaryHeap<Cand>,
+                       slot_score: &mut [u64],
+                       heap: &mut BinaryHeap<u128>,
                        buf: &mut [f64]| {
         let fac = &model.factors[f];
         let vars = fac.vars();
@@ -643,36 +660,42 @@ pub fn greedy(model: &Model) -> Result<Marginals, QmapError> {
             if done[v as usize] {
                 continue;
             }
-            stamps[f * 3 + pos] += 1;
-            if let Some(score) = eval(f, pos, marg, done, buf) {
-                heap.push(Cand {
-                    score,
-                    var: v,
-                    factor: f as u32,
-                    pos: pos as u8,
-                    stamp: stamps[f * 3 + pos],
-                });
+            let slot = f * 3 + pos;
+            match eval(f, pos, marg, done, buf) {
+                Some(score) => {
+                    let key = cand_key(score, v, slot as u32);
+                    slot_score[slot] = cand_unpack(key).0;
+                    heap.push(key);
+                }
+                None => slot_score[slot] = NO_SCORE,
             }
         }
     };
 
     for f in 0..model.factors.len() {
-        push_factor(f, &marg, &done, &mut stamps, &mut heap, &mut buf);
+        push_factor(f, &marg, &done, &mut slot_score, &mut heap, &mut buf);
     }
     let mut order = Vec::new();
-    while let Some(c) = heap.pop() {
-        let v = c.var as usize;
-        if done[v] || stamps[c.factor as usize * 3 + c.pos as usize] != c.stamp {
+    while let Some(key) = heap.pop() {
+        let (bits, v, slot) = cand_unpack(key);
+        if done[v] || slot_score[slot] != bits {
             continue;
         }
-        if eval(c.factor as usize, c.pos as usize, &marg, &done, &mut buf).is_none() {
+        if eval(slot / 3, slot % 3, &marg, &done, &mut buf).is_none() {
             continue;
         }
         marg[v].copy_from_slice(&buf);
         done[v] = true;
         order.push(v);
         for &g in &adj[off[v]..off[v + 1]] {
-            push_factor(g as usize, &marg, &done, &mut stamps, &mut heap, &mut buf);
+            push_factor(
+                g as usize,
+                &marg,
+                &done,
+                &mut slot_score,
+                &mut heap,
+                &mut buf,
+            );
         }
     }
     Ok(Marginals {
@@ -699,8 +722,8 @@ pub struct DecayLevels {
 /// `(1−α²)·(CL_1 + CL_2)/2` when both are (pairwise factors: `(1−α)·CL_other`).
 /// The seed uses `α = 0.5`. Ties go to the lowest variable index.
 ///
-/// `initial` must have one entry per variable (`None` = unobserved).
-/// Complexity `O(F log F)`.
+/// `initial` must have one entry per variable (`None` = unobserved), each finite and
+/// non-negative. Complexity `O(F log F)`.
 pub fn decay(model: &Model, initial: &[Option<f64>], alpha: f64) -> Result<DecayLevels, QmapError> {
     let nv = model.num_vars();
     if initial.len() != nv {
@@ -716,27 +739,29 @@ pub fn decay(model: &Model, initial: &[Option<f64>], alpha: f64) -> Result<Decay
     }
     if let Some(v) = initial
         .iter()
-        .position(|x| x.is_some_and(|x| !x.is_finite()))
+        .position(|x| x.is_some_and(|x| !x.is_finite() || x < 0.0))
     {
         return Err(QmapError::InvalidModel(format!(
-            "initial level of variable {v} is not finite"
+            "initial level of variable {v} must be finite and non-negative"
         )));
     }
     let (off, adj) = model.adjacency();
     let mut level: Vec<f64> = initial.iter().map(|x| x.unwrap_or(0.0)).collect();
     let mut done: Vec<bool> = initial.iter().map(|x| x.is_some()).collect();
-    let mut stamps = vec![0u32; model.factors.len() * 3];
-    let mut heap = BinaryHeap::new();
+    check_slots(model)?;
+    let mut slot_score = vec![NO_SCORE; model.factors.len() * 3];
+    let mut heap: BinaryHeap<u128> = BinaryHeap::new();
     let eval = |f: usize, pos: usize, level: &[f64], done: &[bool]| -> Option<f64> {
         let fac = &model.factors[f];
-        let known: Vec<f64> = fac
-            .vars()
-            .iter()
-            .enumerate()
-            .filter(|&(q, &v)| q != pos && done[v as usize])
-            .map(|(_, &v)| level[v as usize])
-            .collect();
-        match known.len() {
+        let mut known = [0.0; 2];
+        let mut nk = 0;
+        for (q, &v) in fac.vars().iter().enumerate() {
+            if q != pos && done[v as usize] {
+                known[nk] = level[v as usize];
+                nk += 1;
+            }
+        }
+        match nk {
             1 => Some((1.0 - alpha) * known[0]),
             2 => Some((1.0 - alpha * alpha) * 0.5 * (known[0] + known[1])),
             _ => None,
@@ -745,39 +770,38 @@ pub fn decay(model: &Model, initial: &[Option<f64>], alpha: f64) -> Result<Decay
     let push_factor = |f: usize,
                        level: &[f64],
                        done: &[bool],
-                       stamps: &mut [u32],
-                       heap: &mut BinaryHeap<Cand>| {
+                       slot_score: &mut [u64],
+                       heap: &mut BinaryHeap<u128>| {
         let fac = &model.factors[f];
         for (pos, &v) in fac.vars().iter().enumerate() {
             if done[v as usize] {
                 continue;
             }
-            stamps[f * 3 + pos] += 1;
-            if let Some(score) = eval(f, pos, level, done) {
-                heap.push(Cand {
-                    score,
-                    var: v,
-                    factor: f as u32,
-                    pos: pos as u8,
-                    stamp: stamps[f * 3 + pos],
-                });
+            let slot = f * 3 + pos;
+            match eval(f, pos, level, done) {
+                Some(score) => {
+                    let key = cand_key(score, v, slot as u32);
+                    slot_score[slot] = cand_unpack(key).0;
+                    heap.push(key);
+                }
+                None => slot_score[slot] = NO_SCORE,
             }
         }
     };
     for f in 0..model.factors.len() {
-        push_factor(f, &level, &done, &mut stamps, &mut heap);
+        push_factor(f, &level, &done, &mut slot_score, &mut heap);
     }
     let mut order = Vec::new();
-    while let Some(c) = heap.pop() {
-        let v = c.var as usize;
-        if done[v] || stamps[c.factor as usize * 3 + c.pos as usize] != c.stamp {
+    while let Some(key) = heap.pop() {
+        let (bits, v, slot) = cand_unpack(key);
+        if done[v] || slot_score[slot] != bits {
             continue;
         }
-        level[v] = c.score;
+        level[v] = f64::from_bits(bits);
         done[v] = true;
         order.push(v);
         for &g in &adj[off[v]..off[v + 1]] {
-            push_factor(g as usize, &level, &done, &mut stamps, &mut heap);
+            push_factor(g as usize, &level, &done, &mut slot_score, &mut heap);
         }
     }
     Ok(DecayLevels { level, order })
@@ -928,12 +952,26 @@ fn normalize_tensor(t: &mut Tensor) -> Result<(), QmapError> {
     Ok(())
 }
 
-/// Min-fill elimination order with the clusters it creates; fails as soon as a cluster
-/// exceeds `limit` entries. `O(V² · d²)` with `d` the largest cluster.
-fn min_fill_order(
+/// Number of randomised min-fill / min-degree orders tried besides the deterministic
+/// min-fill one (graphs of at most [`ORDER_SEARCH_MAX_VARS`] variables).
+const ORDER_TRIES: usize = 24;
+/// Above this many variables only the deterministic min-fill order is tried.
+const ORDER_SEARCH_MAX_VARS: usize = 200;
+
+type Order = (Vec<usize>, Vec<Vec<usize>>, u128);
+
+/// One greedy elimination order: `min_degree` false = min-fill (ties by degree), true =
+/// min-degree (ties by fill); remaining ties by a random key when `rng` is given, else by
+/// the lowest index. Fails as soon as a message or cluster exceeds the limits.
+/// Returns the order, its clusters and the total walk `Σ n^|cluster|`.
+/// `O(V² · d²)` with `d` the largest cluster.
+fn greedy_order(
     model: &Model,
     params: &ExactParams,
-) -> Result<(Vec<usize>, Vec<Vec<usize>>), QmapError> {
+    min_degree: bool,
+    mut rng: Option<&mut rand::rngs::ChaCha8Rng>,
+) -> Result<Order, QmapError> {
+    use rand::RngExt;
     let nv = model.num_vars();
     let mut nb: Vec<std::collections::BTreeSet<usize>> = vec![Default::default(); nv];
     for f in &model.factors {
@@ -948,8 +986,9 @@ fn min_fill_order(
     let mut alive = vec![true; nv];
     let mut order = Vec::with_capacity(nv);
     let mut clusters = Vec::with_capacity(nv);
+    let mut total: u128 = 0;
     for _ in 0..nv {
-        let mut best: Option<(usize, usize, usize)> = None; // (fill, degree, var)
+        let mut best: Option<(usize, usize, u64, usize)> = None;
         for v in (0..nv).filter(|&v| alive[v]) {
             let ns: Vec<usize> = nb[v].iter().copied().collect();
             let mut fill = 0;
@@ -960,12 +999,20 @@ fn min_fill_order(
                     }
                 }
             }
-            let key = (fill, ns.len(), v);
+            let tie = match rng.as_deref_mut() {
+                Some(r) => r.random::<u64>(),
+                None => v as u64,
+            };
+            let key = if min_degree {
+                (ns.len(), fill, tie, v)
+            } else {
+                (fill, ns.len(), tie, v)
+            };
             if best.is_none_or(|b| key < b) {
                 best = Some(key);
             }
         }
-        let Some((_, _, v)) = best else { break };
+        let Some((_, _, _, v)) = best else { break };
         let ns: Vec<usize> = nb[v].iter().copied().collect();
         let stored = (model.n as u128).saturating_pow(ns.len() as u32);
         if stored > params.max_factor_entries as u128 {
@@ -983,6 +1030,7 @@ fn min_fill_order(
                 limit: params.max_cluster_entries as u128,
             });
         }
+        total = total.saturating_add(walked);
         for &a in &ns {
             nb[a].remove(&v);
             for &b in &ns {
@@ -997,7 +1045,34 @@ fn min_fill_order(
         order.push(v);
         clusters.push(c);
     }
-    Ok((order, clusters))
+    Ok((order, clusters, total))
+}
+
+/// The cheapest of several greedy elimination orders (deterministic min-fill, then, on
+/// graphs of at most 200 variables, 24 min-fill / min-degree orders with random tie
+/// breaks from a fixed seed), by total walk `Σ n^|cluster|`. Deterministic. Fails with
+/// the deterministic min-fill order's error when no order fits the limits.
+fn min_fill_order(
+    model: &Model,
+    params: &ExactParams,
+) -> Result<(Vec<usize>, Vec<Vec<usize>>), QmapError> {
+    use rand::SeedableRng;
+    let first = greedy_order(model, params, false, None);
+    let mut best: Option<Order> = first.as_ref().ok().cloned();
+    if model.num_vars() <= ORDER_SEARCH_MAX_VARS {
+        let mut rng = rand::rngs::ChaCha8Rng::seed_from_u64(0x5eed);
+        for t in 0..ORDER_TRIES {
+            if let Ok(o) = greedy_order(model, params, t % 3 == 2, Some(&mut rng))
+                && best.as_ref().is_none_or(|b| o.2 < b.2)
+            {
+                best = Some(o);
+            }
+        }
+    }
+    match best {
+        Some((order, clusters, _)) => Ok((order, clusters)),
+        None => first.map(|(o, c, _)| (o, c)),
+    }
 }
 
 /// Size of the largest cluster the min-fill order of [`exact`] would walk:
