@@ -299,6 +299,10 @@ pub struct GeometryParams {
     /// |γ| is clamped to [`min_gamma`, π − `min_gamma`] (radians) so a camera on the line
     /// AB still has a (very flat) locus.
     pub min_gamma: f64,
+    /// Weight hypotheses by a uniform prior on camera positions and on C (the area
+    /// Jacobians of the chain and the Laplace volume of C's triangulation); otherwise the
+    /// implicit prior is uniform in the first camera's heading and in the measurements.
+    pub area_prior: bool,
 }
 
 impl Default for GeometryParams {
@@ -309,6 +313,7 @@ impl Default for GeometryParams {
             c_prior_radius: 2.5,
             ray_samples: 16,
             min_gamma: 1e-6,
+            area_prior: true,
         }
     }
 }
@@ -398,6 +403,8 @@ pub fn wrap_angle(x: f64) -> f64 {
 struct Pose {
     p: [f64; 2],
     th: f64,
+    /// Log of the area Jacobian of this pose's step (uniform prior on positions).
+    lj: f64,
 }
 
 /// Possibly perturbed measurements of one view used by one chain.
@@ -426,7 +433,13 @@ fn first_pose(m: &Meas, u: f64, min_gamma: f64) -> Option<Pose> {
     let s = g.signum();
     let p = [-s * r * alpha.sin(), r * alpha.cos()];
     let th = (-p[1]).atan2(-p[0]) - m.a;
-    (p[0].is_finite() && p[1].is_finite() && r > 0.0).then_some(Pose { p, th })
+    // |∂P/∂(α, γ)| = r·sin α / sin²|γ| (polar coordinates around A).
+    let lj = (r * alpha.sin() / (ag.sin() * ag.sin())).ln();
+    (p[0].is_finite() && p[1].is_finite() && r > 0.0 && lj.is_finite()).then_some(Pose {
+        p,
+        th,
+        lj,
+    })
 }
 
 fn cross(a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -480,8 +493,16 @@ fn next_poses(prev: &Pose, psi: f64, m: &Meas, min_gamma: f64, out: &mut [Pose; 
             continue;
         }
         let th = (-p[1]).atan2(-p[0]) - m.a;
-        if p[0].is_finite() && p[1].is_finite() && th.is_finite() {
-            out[n] = Pose { p, th };
+        // |∂P/∂(ψ, γ)| = t·|∂t/∂γ|, with ∂t/∂γ = −F_γ/F_t for
+        // F = cos γ·cross − sin γ·dot.
+        let cr = c0 - t * c1;
+        let dt = e0 - t * e1 + t * t;
+        let f_g = -sg * cr - cg * dt;
+        let f_t = -cg * c1 - sg * (2.0 * t - e1);
+        let dtdg = (f_g / f_t).abs().min(1e6 * (1.0 + t));
+        let lj = (t * dtdg).max(1e-300).ln();
+        if p[0].is_finite() && p[1].is_finite() && th.is_finite() && lj.is_finite() {
+            out[n] = Pose { p, th, lj };
             n += 1;
         }
     }
@@ -505,6 +526,18 @@ struct Geo {
     min_sin2: f64,
     c_prior_radius: f64,
     ray_samples: usize,
+    area_prior: bool,
+}
+
+impl Geo {
+    /// Log prior Jacobian of a chain of poses (0 when the area prior is off).
+    fn lprior(&self, poses: &[Pose]) -> f64 {
+        if self.area_prior {
+            poses.iter().map(|p| p.lj).sum()
+        } else {
+            0.0
+        }
+    }
 }
 
 fn ray_ssr(c: [f64; 2], poses: &[Pose], meas: &[Meas]) -> f64 {
@@ -630,11 +663,13 @@ fn fit_c(poses: &[Pose], meas: &[Meas], geo: &Geo, inv2s2: f64) -> CFit {
     let l11 = inv[0].max(0.0).sqrt();
     let l21 = if l11 > 0.0 { inv[1] / l11 } else { 0.0 };
     let l22 = (inv[2] - l21 * l21).max(0.0).sqrt();
+    // With a uniform prior on C, ∫ exp(−SSR/2σ²) dC ≈ exp(−SSR*/2σ²)·2πσ²/√det M.
+    let vol = if geo.area_prior { -0.5 * det.ln() } else { 0.0 };
     CFit {
         c,
         chol: [l11, l21, l22],
         ray: false,
-        logl: -ray_ssr(c, poses, meas) * inv2s2,
+        logl: -ray_ssr(c, poses, meas) * inv2s2 + vol,
     }
 }
 
@@ -678,6 +713,15 @@ struct Hyp {
     width: f64,
     branch: u64,
     fit: CFit,
+    /// Σ of the poses' log area Jacobians (0 when the area prior is off).
+    lprior: f64,
+}
+
+impl Hyp {
+    /// Log posterior density at this cell (likelihood × prior Jacobian).
+    fn lpost(&self) -> f64 {
+        self.fit.logl + self.lprior
+    }
 }
 
 /// One chain of (possibly perturbed) measurements and its hypotheses.
@@ -696,7 +740,7 @@ impl Draw {
     }
 
     fn log_mass(&self, h: &Hyp, min_gamma: f64) -> f64 {
-        h.fit.logl + (h.width * self.alpha_len(min_gamma)).ln()
+        h.lpost() + (h.width * self.alpha_len(min_gamma)).ln()
     }
 }
 
@@ -735,9 +779,8 @@ fn refine_and_prune(d: &mut Draw, cfg: &ChainCfg, geo: &Geo) {
             let mut order: Vec<usize> = (0..d.hyps.len()).collect();
             order.sort_by(|&i, &j| {
                 d.hyps[j]
-                    .fit
-                    .logl
-                    .total_cmp(&d.hyps[i].fit.logl)
+                    .lpost()
+                    .total_cmp(&d.hyps[i].lpost())
                     .then(i.cmp(&j))
             });
             let chosen: Vec<usize> = order.into_iter().take(p.refine_top).collect();
@@ -764,6 +807,7 @@ fn refine_and_prune(d: &mut Draw, cfg: &ChainCfg, geo: &Geo) {
                             width: w,
                             branch: h.branch,
                             fit,
+                            lprior: geo.lprior(&buf),
                         });
                         poses.extend_from_slice(&buf);
                     }
@@ -778,11 +822,11 @@ fn refine_and_prune(d: &mut Draw, cfg: &ChainCfg, geo: &Geo) {
         let best = d
             .hyps
             .iter()
-            .map(|h| h.fit.logl)
+            .map(|h| h.lpost())
             .fold(f64::NEG_INFINITY, f64::max);
         let mut keep: Vec<usize> = (0..d.hyps.len())
             .filter(|&i| {
-                let l = d.hyps[i].fit.logl;
+                let l = d.hyps[i].lpost();
                 l.is_finite() && l >= best - p.prune_log_drop
             })
             .collect();
@@ -846,6 +890,7 @@ fn extend_draw(d: &mut Draw, m: Meas, cfg: &ChainCfg, geo: &Geo, offset: f64) {
                     width: w,
                     branch: 0,
                     fit,
+                    lprior: geo.lprior(&[p]),
                 });
                 poses.push(p);
             }
@@ -855,6 +900,7 @@ fn extend_draw(d: &mut Draw, m: Meas, cfg: &ChainCfg, geo: &Geo, offset: f64) {
         let mut buf = [Pose {
             p: [0.0; 2],
             th: 0.0,
+            lj: 0.0,
         }; 2];
         let mut row: Vec<Pose> = Vec::with_capacity(n);
         for (i, h) in d.hyps.iter().enumerate() {
@@ -870,6 +916,7 @@ fn extend_draw(d: &mut Draw, m: Meas, cfg: &ChainCfg, geo: &Geo, offset: f64) {
                     width: h.width,
                     branch: h.branch | ((r as u64) << (n0 - 1)),
                     fit,
+                    lprior: geo.lprior(&row),
                 });
                 poses.extend_from_slice(&row);
             }
@@ -986,6 +1033,7 @@ impl TripletEstimator {
             min_sin2: g.min_ray_angle_deg.to_radians().sin().powi(2),
             c_prior_radius: g.c_prior_radius,
             ray_samples: g.ray_samples,
+            area_prior: g.area_prior,
         }
     }
 

@@ -20,13 +20,10 @@ fn valid(d: &Dist) {
 /// the fast method's most probable state must be the true one.
 #[test]
 fn fast_noiseless_argmax_is_truth() {
-    let cfg = BenchConfig {
-        seed: 11,
-        ..BenchConfig::default()
-    };
+    let cfg = BenchConfig::default();
     let noise = Noise::from_deg(0.0, 0.0);
     let params = EstimatorParams::default();
-    let trials = 200;
+    let trials = 400;
     let mut ok = 0;
     for t in 0..trials {
         let (a, b, c, poses) = bench_scenario(&cfg, t);
@@ -41,9 +38,8 @@ fn fast_noiseless_argmax_is_truth() {
     }
     let rate = ok as f64 / trials as f64;
     eprintln!("fast noiseless argmax accuracy: {rate}");
-    // Measured 0.935-0.94 on 300 scenarios: the remaining cases are genuine multiple
-    // solutions of the 3-view system (see the qmap REPORT); the target is 0.95.
-    assert!(rate >= 0.92, "accuracy {rate}");
+    // The remaining cases are genuine multiple solutions of the 3-view system.
+    assert!(rate >= 0.95, "accuracy {rate}");
 }
 
 fn degenerate_cases() -> Vec<Vec<View>> {

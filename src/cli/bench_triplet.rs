@@ -14,10 +14,10 @@ pub struct Args {
     #[arg(long, default_value_t = 3)]
     views: usize,
     /// Azimuth noise σφ in degrees.
-    #[arg(long, default_value_t = 2.0)]
+    #[arg(long, default_value_t = 2.0, allow_negative_numbers = true)]
     noise_deg: f64,
     /// Heading noise σψ in degrees.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, default_value_t = 5.0, allow_negative_numbers = true)]
     heading_noise_deg: f64,
     /// Master seed (per-trial seeds are derived from it).
     #[arg(long, default_value_t = 0)]
