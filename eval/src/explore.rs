@@ -1,1 +1,879 @@
-//! `explore` (being written).
+//! The closed exploration loop and the policies it compares.
+//!
+//! **Loop.** Every simulator tick: the regulated pure-pursuit controller turns the
+//! current path and the pose estimate into a velocity command; a reactive safety check
+//! on the latest range scan (in the robot frame, no ground truth) stops forward motion
+//! that would bring the disc within `safety_margin` of a return; the simulator moves;
+//! odometry drives the EKF prediction and the camera's range–bearing detections its
+//! update (`planner::belief`). Every `scan_every` ticks the scan, placed with the pose
+//! estimate, updates the known obstacle surfaces and the coverage grid; every
+//! `keyframe_distance` metres (or `keyframe_rotation` radians) the camera's azimuths
+//! become a keyframe of the qualitative map (one incremental single-triplet estimator
+//! per canonical triplet). The loop re-plans when the goal is reached, when new surfaces
+//! block the rest of the path (or the safety check stopped the robot), on a period, or
+//! when the robot makes no progress; at each decision the qualitative map is propagated
+//! (composition to unseen triplets), the roadmap is repaired where surfaces changed, and
+//! the policy picks a goal and a PRM path on the known obstacles (unknown space counts
+//! as free, obstacles are inflated by `inflation`).
+//!
+//! **Stops** with a stated reason: the policy has no goal (no reachable candidate with
+//! gain above its threshold / no frontier left), the decision budget `max_steps`, the
+//! tick budget `max_ticks`, or every canonical triplet of the landmarks seen is known
+//! with ISC ≥ `known_isc`.
+//!
+//! The policies see only the robot's own estimates (belief, known surfaces, coverage,
+//! qualitative map); the world's truth is used by the simulator and for scoring.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+use nalgebra::Matrix3;
+use planner::Pose2;
+use planner::belief::{Belief, BeliefParams, Observation, Odometry as BeliefOdometry};
+use planner::pursuit::{PurePursuit, PursuitParams, PursuitStatus};
+use qmap::graph::Method as PropMethod;
+use rand::rngs::ChaCha8Rng;
+use rand::{RngExt, SeedableRng};
+use serde::{Deserialize, Serialize};
+use topo_graph::collision::{DiscChecker, ObstacleSet, Point, ValidityChecker};
+use topo_graph::prm::{Prm, PrmParams};
+
+use crate::coverage::CoverageGrid;
+use crate::error::EvalError;
+use crate::qualmap::{QualMap, QualMapParams};
+use crate::record::{
+    FinalScore, PlanningMs, RunRecord, StepRecord, canonical_triplets, score_estimates, truth_table,
+};
+use crate::sim::{BearingObs, Command, RangeScan, Sim, SimParams, wrap_angle};
+use crate::surfaces::{SurfaceMap, SurfaceParams};
+use crate::world::{RobotSpec, SensorSpec, World};
+
+/// Which policy drives the exploration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PolicyKind {
+    /// Next-best view by expected ISC gain (the planner).
+    Nbv,
+    /// Nearest frontier of the coverage grid (explore_lite style).
+    Frontier,
+    /// A random reachable viewpoint.
+    Random,
+}
+
+impl PolicyKind {
+    /// All policies.
+    pub const ALL: [PolicyKind; 3] = [PolicyKind::Nbv, PolicyKind::Frontier, PolicyKind::Random];
+
+    /// Lower-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            PolicyKind::Nbv => "nbv",
+            PolicyKind::Frontier => "frontier",
+            PolicyKind::Random => "random",
+        }
+    }
+}
+
+impl std::str::FromStr for PolicyKind {
+    type Err = EvalError;
+    fn from_str(s: &str) -> Result<Self, EvalError> {
+        match s {
+            "nbv" => Ok(PolicyKind::Nbv),
+            "frontier" => Ok(PolicyKind::Frontier),
+            "random" => Ok(PolicyKind::Random),
+            _ => Err(EvalError::param(
+                "policy",
+                format!("`{s}` is not one of nbv, frontier, random"),
+            )),
+        }
+    }
+}
+
+/// Parameters of an exploration run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ExploreParams {
+    /// Simulator parameters.
+    pub sim: SimParams,
+    /// Budget of planning decisions.
+    pub max_steps: usize,
+    /// Budget of simulator ticks.
+    pub max_ticks: usize,
+    /// Distance between keyframes of the qualitative map (m).
+    pub keyframe_distance: f64,
+    /// Rotation between keyframes (rad).
+    pub keyframe_rotation: f64,
+    /// Ticks between scans integrated into the known surfaces and coverage.
+    pub scan_every: usize,
+    /// Re-plan at least this often (s).
+    pub replan_period: f64,
+    /// Re-plan when the robot moved less than `stuck_distance` in `stuck_time` seconds.
+    pub stuck_time: f64,
+    /// See `stuck_time` (m).
+    pub stuck_distance: f64,
+    /// Extra clearance added to the robot radius when planning (m).
+    pub inflation: f64,
+    /// Reactive safety margin on scan returns (m).
+    pub safety_margin: f64,
+    /// Look-ahead of the safety check beyond this tick's motion (m).
+    pub safety_lookahead: f64,
+    /// Radius assumed for the landmark cylinders in the known map (m).
+    pub landmark_radius: f64,
+    /// A triplet counts as known at this ISC.
+    pub known_isc: f64,
+    /// Qualitative-map parameters.
+    pub qualmap: QualMapParams,
+    /// Surface-extraction parameters.
+    pub surfaces: SurfaceParams,
+    /// Roadmap parameters (its seed is replaced by the run seed).
+    pub prm: PrmParams,
+    /// Pure-pursuit parameters (speed limits are taken from the robot).
+    pub pursuit: PursuitParams,
+    /// Coverage-grid cell (m).
+    pub coverage_cell: f64,
+    /// Smallest frontier cluster (cells).
+    pub frontier_min_cells: usize,
+    /// Goals within this distance of a failed goal are skipped (m).
+    pub failed_goal_radius: f64,
+    /// Random policy: samples drawn per decision.
+    pub random_samples: usize,
+}
+
+impl Default for ExploreParams {
+    fn default() -> Self {
+        ExploreParams {
+            sim: SimParams::default(),
+            max_steps: 40,
+            max_ticks: 12_000,
+            keyframe_distance: 0.4,
+            keyframe_rotation: 0.6,
+            scan_every: 5,
+            replan_period: 30.0,
+            stuck_time: 8.0,
+            stuck_distance: 0.15,
+            inflation: 0.12,
+            safety_margin: 0.04,
+            safety_lookahead: 0.1,
+            landmark_radius: 0.15,
+            known_isc: 0.8,
+            qualmap: QualMapParams::default(),
+            surfaces: SurfaceParams::default(),
+            prm: PrmParams {
+                samples: 500,
+                ..PrmParams::default()
+            },
+            pursuit: PursuitParams::default(),
+            coverage_cell: 0.25,
+            frontier_min_cells: 4,
+            failed_goal_radius: 0.6,
+            random_samples: 40,
+        }
+    }
+}
+
+impl ExploreParams {
+    /// Check the ranges of the loop's own parameters.
+    pub fn validate(&self) -> Result<(), EvalError> {
+        if self.max_steps == 0 {
+            return Err(EvalError::param("max_steps", "must be at least 1"));
+        }
+        if self.max_ticks == 0 {
+            return Err(EvalError::param("max_ticks", "must be at least 1"));
+        }
+        if self.scan_every == 0 {
+            return Err(EvalError::param("scan_every", "must be at least 1"));
+        }
+        for (f, v) in [
+            ("keyframe_distance", self.keyframe_distance),
+            ("keyframe_rotation", self.keyframe_rotation),
+            ("replan_period", self.replan_period),
+            ("stuck_time", self.stuck_time),
+            ("coverage_cell", self.coverage_cell),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(EvalError::param(f, "must be positive and finite"));
+            }
+        }
+        for (f, v) in [
+            ("inflation", self.inflation),
+            ("safety_margin", self.safety_margin),
+            ("safety_lookahead", self.safety_lookahead),
+            ("landmark_radius", self.landmark_radius),
+            ("stuck_distance", self.stuck_distance),
+            ("failed_goal_radius", self.failed_goal_radius),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(EvalError::param(f, "must be non-negative and finite"));
+            }
+        }
+        if !(0.0..=1.0).contains(&self.known_isc) {
+            return Err(EvalError::param("known_isc", "must be in [0, 1]"));
+        }
+        self.sim.validate()
+    }
+}
+
+/// Progress reported after every planning decision.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Progress {
+    /// Decisions so far.
+    pub step: usize,
+    /// Decision budget.
+    pub max_steps: usize,
+    /// Simulated time (s).
+    pub t: f64,
+    /// Metres driven.
+    pub path_length: f64,
+    /// Landmarks seen.
+    pub landmarks_observed: usize,
+    /// Mean ISC over the world's canonical triplets.
+    pub mean_isc: f64,
+}
+
+/// A policy's decision: where to go, along which path, and its score.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Decision {
+    /// Goal position.
+    pub goal: [f64; 2],
+    /// Path from the robot to the goal (first point = robot position estimate).
+    pub path: Vec<[f64; 2]>,
+    /// The policy's score of the goal (policy-specific units).
+    pub score: f64,
+}
+
+/// What a policy sees at a decision: only the robot's own estimates.
+pub struct DecisionContext<'a> {
+    /// Pose estimate.
+    pub pose: Pose2,
+    /// The EKF belief.
+    pub belief: &'a Belief,
+    /// The qualitative map.
+    pub qualmap: &'a QualMap,
+    /// Coverage grid of the scans.
+    pub coverage: &'a CoverageGrid,
+    /// Known obstacles (surfaces and estimated landmark cylinders).
+    pub obstacles: &'a ObstacleSet,
+    /// Validity checker of the inflated robot disc among `obstacles`.
+    pub checker: &'a DiscChecker<'a>,
+    /// The persistent roadmap.
+    pub prm: &'a mut Prm,
+    /// Goals that failed before (skip their neighbourhood).
+    pub failed_goals: &'a [[f64; 2]],
+    /// Radius around failed goals to skip (m).
+    pub failed_goal_radius: f64,
+    /// The robot.
+    pub robot: RobotSpec,
+    /// The sensor.
+    pub sensor: SensorSpec,
+    /// The map frame's extent `[xmin, ymin, xmax, ymax]`.
+    pub bounds: [f64; 4],
+    /// The policy's random stream.
+    pub rng: &'a mut ChaCha8Rng,
+}
+
+impl DecisionContext<'_> {
+    /// Whether `g` lies near a failed goal.
+    pub fn near_failed(&self, g: [f64; 2]) -> bool {
+        self.failed_goals.iter().any(|f| {
+            ((f[0] - g[0]).powi(2) + (f[1] - g[1]).powi(2)).sqrt() < self.failed_goal_radius
+        })
+    }
+}
+
+/// An exploration policy: picks the next goal, or `Err`/`Ok(None)` to stop.
+pub trait Policy {
+    /// Name used in records.
+    fn name(&self) -> &str;
+    /// Choose the next goal and its path; `Ok(None)` ends the run (the reason is
+    /// [`Policy::stop_reason`]).
+    fn decide(&mut self, ctx: DecisionContext<'_>) -> Result<Option<Decision>, EvalError>;
+    /// Why the last `decide` returned `None`.
+    fn stop_reason(&self) -> String;
+}
+
+fn pt(p: [f64; 2]) -> Point {
+    Point::new(p[0], p[1])
+}
+
+fn arr(p: &Point) -> [f64; 2] {
+    [p.x, p.y]
+}
+
+/// Nearest reachable frontier of the coverage grid (explore_lite style): each frontier
+/// cluster's cell closest to its centroid that the inflated disc can occupy is a goal;
+/// the goal with the smallest roadmap cost wins. Stops when no frontier is reachable.
+#[derive(Debug, Clone, Default)]
+pub struct FrontierPolicy {
+    /// Smallest cluster size (cells).
+    pub min_cells: usize,
+}
+
+impl Policy for FrontierPolicy {
+    fn name(&self) -> &str {
+        "frontier"
+    }
+
+    fn decide(&mut self, ctx: DecisionContext<'_>) -> Result<Option<Decision>, EvalError> {
+        let start = pt(ctx.pose.xy());
+        let map = match ctx.prm.cost_map(ctx.checker, start) {
+            Ok(m) => m,
+            Err(_) => return Ok(None),
+        };
+        let mut best: Option<(f64, [f64; 2])> = None;
+        for f in ctx.coverage.frontiers(self.min_cells.max(1)) {
+            // Up to 32 cells spread over the cluster; its cheapest reachable one is the
+            // cluster's goal.
+            let stride = f.cells.len().div_ceil(32).max(1);
+            for c in f.cells.iter().step_by(stride) {
+                if ctx.near_failed(*c) || !ctx.checker.is_valid(pt(*c)) {
+                    continue;
+                }
+                if ((c[0] - start.x).powi(2) + (c[1] - start.y).powi(2)).sqrt() < 0.5 {
+                    continue;
+                }
+                if let Some(cost) = map.cost_to(ctx.checker, pt(*c))
+                    && best.is_none_or(|b| cost < b.0)
+                {
+                    best = Some((cost, *c));
+                }
+            }
+        }
+        let Some((cost, goal)) = best else {
+            return Ok(None);
+        };
+        let Some(path) = map.path_to(ctx.checker, pt(goal)) else {
+            return Ok(None);
+        };
+        Ok(Some(Decision {
+            goal,
+            path: path.points.iter().map(arr).collect(),
+            score: -cost,
+        }))
+    }
+
+    fn stop_reason(&self) -> String {
+        "no reachable frontier left".into()
+    }
+}
+
+/// A random reachable viewpoint: free cells of the coverage grid drawn uniformly, the
+/// first that the roadmap reaches (and at least 1 m away) becomes the goal.
+#[derive(Debug, Clone, Default)]
+pub struct RandomPolicy {
+    /// Samples tried per decision.
+    pub samples: usize,
+}
+
+impl Policy for RandomPolicy {
+    fn name(&self) -> &str {
+        "random"
+    }
+
+    fn decide(&mut self, ctx: DecisionContext<'_>) -> Result<Option<Decision>, EvalError> {
+        let start = pt(ctx.pose.xy());
+        let map = match ctx.prm.cost_map(ctx.checker, start) {
+            Ok(m) => m,
+            Err(_) => return Ok(None),
+        };
+        let free = ctx.coverage.free_cells();
+        if free.is_empty() {
+            return Ok(None);
+        }
+        for _ in 0..self.samples.max(1) {
+            let c = free[ctx.rng.random_range(0..free.len())];
+            if ((c[0] - start.x).powi(2) + (c[1] - start.y).powi(2)).sqrt() < 1.0
+                || ctx.near_failed(c)
+                || !ctx.checker.is_valid(pt(c))
+            {
+                continue;
+            }
+            if let Some(path) = map.path_to(ctx.checker, pt(c)) {
+                return Ok(Some(Decision {
+                    goal: c,
+                    score: -path.length,
+                    path: path.points.iter().map(arr).collect(),
+                }));
+            }
+        }
+        Ok(None)
+    }
+
+    fn stop_reason(&self) -> String {
+        "no reachable random viewpoint found".into()
+    }
+}
+
+/// Would the forward motion of this tick (plus `lookahead`) bring a disc of `radius`
+/// within `margin` of a scan return? Pure geometry in the robot frame: the chord of
+/// the commanded arc, extended by `lookahead`, against every return point. `O(N)`.
+pub fn motion_unsafe(
+    scan: &RangeScan,
+    v: f64,
+    omega: f64,
+    dt: f64,
+    radius: f64,
+    margin: f64,
+    lookahead: f64,
+) -> bool {
+    if v.abs() < 1e-9 {
+        return false;
+    }
+    let dth = omega * dt;
+    let chord = if dth.abs() < 1e-12 {
+        v * dt
+    } else {
+        2.0 * (v / omega) * (dth / 2.0).sin()
+    };
+    let len = chord.abs() + lookahead;
+    let dir = dth / 2.0
+        + if chord < 0.0 {
+            std::f64::consts::PI
+        } else {
+            0.0
+        };
+    let a = Point::new(0.0, 0.0);
+    let b = Point::new(len * dir.cos(), len * dir.sin());
+    scan.angles.iter().zip(&scan.ranges).any(|(ang, r)| {
+        r.is_some_and(|r| {
+            let p = Point::new(r * ang.cos(), r * ang.sin());
+            crate::geom::point_segment_distance(&p, &a, &b) < radius + margin
+        })
+    })
+}
+
+struct Loop {
+    params: ExploreParams,
+    sim: Sim,
+    belief: Belief,
+    qualmap: QualMap,
+    coverage: CoverageGrid,
+    surfaces: SurfaceMap,
+    prm: Option<Prm>,
+    pursuit: PurePursuit,
+    last_scan: RangeScan,
+    last_key: Pose2,
+    changed: Vec<(Point, Point)>,
+    truth: BTreeMap<[u32; 3], qmap::edc::State>,
+    seen: std::collections::BTreeSet<u32>,
+}
+
+fn up<E: std::fmt::Display>(e: E) -> EvalError {
+    EvalError::Upstream(e.to_string())
+}
+
+impl Loop {
+    fn new(world: &World, params: &ExploreParams, seed: u64) -> Result<Self, EvalError> {
+        let mut sim = Sim::new(world, params.sim, seed)?;
+        let s = world.sensor;
+        let mut bp = BeliefParams::default();
+        bp.odometry.trans_per_m = params.sim.odom.trans_per_m;
+        bp.odometry.trans_per_rad = params.sim.odom.trans_per_rad;
+        bp.odometry.rot_per_rad = params.sim.odom.rot_per_rad;
+        bp.odometry.rot_per_m = params.sim.odom.rot_per_m;
+        bp.sensor.bearing_sigma = s.azimuth_noise_deg.to_radians().max(1e-4);
+        bp.sensor.range_sigma = s.range_noise.max(1e-4);
+        bp.sensor.max_range = s.max_range;
+        bp.sensor.fov = s.fov_deg.to_radians();
+        let st = world.start;
+        let belief = Belief::new(
+            Pose2::new(st.x, st.y, st.theta),
+            Matrix3::from_diagonal(&nalgebra::Vector3::new(1e-6, 1e-6, 1e-6)),
+            bp,
+        )
+        .map_err(up)?;
+        let mut pp = params.pursuit.clone();
+        pp.max_speed = world.robot.max_speed;
+        pp.max_yaw_rate = world.robot.max_yaw_rate;
+        let pursuit = PurePursuit::new(pp).map_err(up)?;
+        let scan = sim.scan();
+        Ok(Loop {
+            params: params.clone(),
+            belief,
+            qualmap: QualMap::new(params.qualmap, seed)?,
+            coverage: CoverageGrid::new(world.bounds, params.coverage_cell),
+            surfaces: SurfaceMap::new(params.surfaces),
+            prm: None,
+            pursuit,
+            last_scan: scan,
+            last_key: Pose2::new(st.x, st.y, st.theta),
+            changed: Vec::new(),
+            truth: truth_table(world)?,
+            seen: Default::default(),
+            sim,
+        })
+    }
+
+    fn pose_arr(&self) -> [f64; 3] {
+        let p = self.belief.pose();
+        [p.x, p.y, p.theta]
+    }
+
+    fn integrate_scan(&mut self) -> Result<(), EvalError> {
+        let pose = self.pose_arr();
+        self.coverage.integrate(pose, &self.last_scan);
+        let boxes = self.surfaces.integrate(pose, &self.last_scan)?;
+        self.changed.extend(boxes);
+        Ok(())
+    }
+
+    fn observe(&mut self) -> Result<Vec<BearingObs>, EvalError> {
+        let obs = self.sim.observe_landmarks();
+        let o: Vec<Observation> = obs
+            .iter()
+            .map(|b| Observation {
+                id: b.id,
+                bearing: b.azimuth,
+                range: b.range,
+            })
+            .collect();
+        self.belief.update(&o).map_err(up)?;
+        for b in &obs {
+            self.seen.insert(b.id);
+        }
+        Ok(obs)
+    }
+
+    fn keyframe(&mut self, obs: &[BearingObs]) -> Result<(), EvalError> {
+        let az: BTreeMap<u32, f64> = obs.iter().map(|b| (b.id, b.azimuth)).collect();
+        let pose = self.pose_arr();
+        self.qualmap.add_keyframe(pose, &az)?;
+        self.last_key = self.belief.pose();
+        Ok(())
+    }
+
+    fn known_set(&self) -> Result<ObstacleSet, EvalError> {
+        let cyl: Vec<([f64; 2], f64)> = self
+            .belief
+            .landmarks()
+            .into_iter()
+            .map(|(_, p)| (p, self.params.landmark_radius))
+            .collect();
+        self.surfaces.obstacle_set(&cyl)
+    }
+
+    fn score(&self) -> Result<FinalScore, EvalError> {
+        score_estimates(&self.truth, &self.qualmap.estimates())
+    }
+
+    fn all_known(&self) -> bool {
+        let seen: Vec<u32> = self.seen.iter().copied().collect();
+        if seen.len() < 3 {
+            return false;
+        }
+        for i in 0..seen.len() {
+            for j in (i + 1)..seen.len() {
+                for k in (j + 1)..seen.len() {
+                    match self.qualmap.get([seen[i], seen[j], seen[k]]) {
+                        Some((d, _)) if d.isc() >= self.params.known_isc => {}
+                        _ => return false,
+                    }
+                }
+            }
+        }
+        true
+    }
+}
+
+fn make_policy(kind: PolicyKind, params: &ExploreParams) -> Result<Box<dyn Policy>, EvalError> {
+    Ok(match kind {
+        PolicyKind::Frontier => Box::new(FrontierPolicy {
+            min_cells: params.frontier_min_cells,
+        }),
+        PolicyKind::Random => Box::new(RandomPolicy {
+            samples: params.random_samples,
+        }),
+        PolicyKind::Nbv => Box::new(crate::nbv::NbvPolicy::new(params)?),
+    })
+}
+
+/// Run one closed-loop exploration of `world` with `policy` and `seed`; `progress` is
+/// called after every planning decision. The record's `elapsed_ms` is the run's wall
+/// time. Deterministic for a given world, policy, seed and parameters (apart from the
+/// `_ms` timings).
+pub fn run_exploration(
+    world: &World,
+    policy: PolicyKind,
+    seed: u64,
+    params: &ExploreParams,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<RunRecord, EvalError> {
+    let mut pol = make_policy(policy, params)?;
+    run_with_policy(world, pol.as_mut(), seed, params, progress)
+}
+
+/// [`run_exploration`] with any [`Policy`] implementation.
+pub fn run_with_policy(
+    world: &World,
+    policy: &mut dyn Policy,
+    seed: u64,
+    params: &ExploreParams,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<RunRecord, EvalError> {
+    params.validate()?;
+    world.validate()?;
+    let started = Instant::now();
+    let mut lp = Loop::new(world, params, seed)?;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x005E_ED0F_901C);
+    let dt = params.sim.dt;
+    let robot = world.robot;
+    let plan_radius = robot.radius + params.inflation;
+
+    // Initial sensing.
+    let obs = lp.observe()?;
+    lp.integrate_scan()?;
+    lp.keyframe(&obs)?;
+
+    let mut steps: Vec<StepRecord> = Vec::new();
+    let mut planning: Vec<f64> = Vec::new();
+    let mut failed: Vec<[f64; 2]> = Vec::new();
+    let mut reason = "start".to_string();
+    let stop_reason: String;
+    let mut last_obs: Vec<BearingObs>;
+
+    'decisions: loop {
+        if steps.len() >= params.max_steps {
+            stop_reason = format!(
+                "decision budget reached ({} planning decisions)",
+                params.max_steps
+            );
+            break;
+        }
+        if lp.sim.ticks() >= params.max_ticks {
+            stop_reason = format!("tick budget reached ({} ticks)", params.max_ticks);
+            break;
+        }
+        // Decide.
+        let t0 = Instant::now();
+        lp.qualmap.propagate(&PropMethod::Greedy)?;
+        if lp.all_known() {
+            stop_reason = format!(
+                "every triplet of the {} landmarks seen is known (ISC ≥ {})",
+                lp.seen.len(),
+                params.known_isc
+            );
+            break;
+        }
+        let known = lp.known_set()?;
+        // Plan with the inflated disc; when the robot itself sits closer than that to a
+        // known surface (e.g. in a doorway), shrink the inflation for this decision so
+        // the start can join the roadmap (the safety check still guards the motion).
+        let here = lp.belief.pose();
+        let clear = known.distance(Point::new(here.x, here.y));
+        let radius = if clear.is_finite() && clear < plan_radius + 0.01 {
+            (clear - 0.01).clamp(0.5 * robot.radius, plan_radius)
+        } else {
+            plan_radius
+        };
+        let checker = DiscChecker::new(&known, radius).map_err(up)?;
+        match lp.prm.as_mut() {
+            None => {
+                let b = world.bounds;
+                let mut pp = params.prm.clone();
+                pp.seed = seed;
+                let full = DiscChecker::new(&known, plan_radius).map_err(up)?;
+                lp.prm = Some(
+                    Prm::build(&full, Point::new(b[0], b[1]), Point::new(b[2], b[3]), pp)
+                        .map_err(up)?,
+                );
+            }
+            Some(prm) => {
+                let changed = std::mem::take(&mut lp.changed);
+                let full = DiscChecker::new(&known, plan_radius).map_err(up)?;
+                prm.repair(&full, &changed, plan_radius);
+            }
+        }
+        lp.changed.clear();
+        let pose = lp.belief.pose();
+        let decision = {
+            let ctx = DecisionContext {
+                pose,
+                belief: &lp.belief,
+                qualmap: &lp.qualmap,
+                coverage: &lp.coverage,
+                obstacles: &known,
+                checker: &checker,
+                prm: lp
+                    .prm
+                    .as_mut()
+                    .ok_or_else(|| EvalError::Upstream("no roadmap".into()))?,
+                failed_goals: &failed,
+                failed_goal_radius: params.failed_goal_radius,
+                robot,
+                sensor: world.sensor,
+                bounds: world.bounds,
+                rng: &mut rng,
+            };
+            policy.decide(ctx)?
+        };
+        let ms = t0.elapsed().as_secs_f64() * 1000.0;
+        planning.push(ms);
+        let sc = lp.score()?;
+        steps.push(StepRecord {
+            t: lp.sim.time(),
+            tick: lp.sim.ticks(),
+            path_length: lp.sim.path_length(),
+            landmarks_observed: lp.seen.len(),
+            triplets_estimated: sc.triplets_estimated,
+            triplets_observed: sc.triplets_observed,
+            mean_isc: sc.mean_isc,
+            map_accuracy: sc.map_accuracy,
+            goal: decision.as_ref().map(|d| d.goal),
+            score: decision.as_ref().map(|d| d.score),
+            reason: reason.clone(),
+            planning_ms: ms,
+        });
+        progress(&Progress {
+            step: steps.len(),
+            max_steps: params.max_steps,
+            t: lp.sim.time(),
+            path_length: lp.sim.path_length(),
+            landmarks_observed: lp.seen.len(),
+            mean_isc: sc.mean_isc,
+        });
+        let Some(decision) = decision else {
+            stop_reason = policy.stop_reason();
+            break;
+        };
+        let mut path = decision.path.clone();
+        if path.is_empty() {
+            path.push(decision.goal);
+        }
+        lp.pursuit.set_path(&path).map_err(up)?;
+
+        // Drive.
+        let t_start = lp.sim.time();
+        let mut anchor = (lp.sim.time(), lp.belief.pose());
+        let mut blocked_ticks = 0usize;
+        loop {
+            if lp.sim.ticks() >= params.max_ticks {
+                continue 'decisions;
+            }
+            let est = lp.belief.pose();
+            let known_ref = &lp.surfaces;
+            let clearance = |p: [f64; 2]| known_ref.distance(pt(p)) - robot.radius;
+            let cmd = lp.pursuit.step(est, dt, &clearance).map_err(up)?;
+            if cmd.status == PursuitStatus::Arrived {
+                reason = "goal_reached".into();
+                continue 'decisions;
+            }
+            let (mut v, omega) = (cmd.v, cmd.omega);
+            if motion_unsafe(
+                &lp.last_scan,
+                v,
+                omega,
+                dt,
+                robot.radius,
+                params.safety_margin,
+                params.safety_lookahead,
+            ) {
+                v = 0.0;
+                blocked_ticks += 1;
+                if blocked_ticks >= 3 {
+                    failed.push(decision.goal);
+                    reason = "path_blocked".into();
+                    // Make sure the surfaces that stopped us reach the roadmap.
+                    lp.integrate_scan()?;
+                    continue 'decisions;
+                }
+            } else {
+                blocked_ticks = 0;
+            }
+            let out = lp.sim.step(Command { v, omega });
+            lp.belief
+                .predict(BeliefOdometry {
+                    ds: out.odometry.ds,
+                    dtheta: out.odometry.dtheta,
+                })
+                .map_err(up)?;
+            last_obs = lp.observe()?;
+            lp.last_scan = lp.sim.scan();
+            let pose = lp.belief.pose();
+            if lp.sim.ticks() % params.scan_every == 0 {
+                let before = lp.changed.len();
+                lp.integrate_scan()?;
+                if lp.changed.len() > before {
+                    // New surfaces: is the rest of the path still free?
+                    let known = lp.known_set()?;
+                    let checker = DiscChecker::new(&known, robot.radius + 0.5 * params.inflation)
+                        .map_err(up)?;
+                    let rest = remaining_path(lp.pursuit.path(), pose.xy());
+                    if !rest
+                        .windows(2)
+                        .all(|w| checker.motion_valid(pt(w[0]), pt(w[1])))
+                    {
+                        reason = "path_blocked".into();
+                        continue 'decisions;
+                    }
+                }
+            }
+            let moved =
+                ((pose.x - lp.last_key.x).powi(2) + (pose.y - lp.last_key.y).powi(2)).sqrt();
+            let turned = wrap_angle(pose.theta - lp.last_key.theta).abs();
+            if moved >= params.keyframe_distance || turned >= params.keyframe_rotation {
+                let o = last_obs.clone();
+                lp.keyframe(&o)?;
+            }
+            let now = lp.sim.time();
+            if now - t_start >= params.replan_period {
+                reason = "period".into();
+                continue 'decisions;
+            }
+            if now - anchor.0 >= params.stuck_time {
+                let d = ((pose.x - anchor.1.x).powi(2) + (pose.y - anchor.1.y).powi(2)).sqrt();
+                if d < params.stuck_distance {
+                    failed.push(decision.goal);
+                    reason = "stuck".into();
+                    continue 'decisions;
+                }
+                anchor = (now, pose);
+            }
+        }
+    }
+
+    lp.qualmap.propagate(&PropMethod::Greedy)?;
+    let estimates = lp.qualmap.estimates();
+    let final_score = score_estimates(&lp.truth, &estimates)?;
+    debug_assert_eq!(final_score.triplets_total, canonical_triplets(world).len());
+    let trajectory: Vec<[f64; 3]> = lp
+        .sim
+        .trajectory()
+        .iter()
+        .map(|p| [p.x, p.y, p.theta])
+        .collect();
+    Ok(RunRecord {
+        world: world.name.clone(),
+        policy: policy.name().to_string(),
+        seed,
+        dt,
+        ticks: lp.sim.ticks(),
+        trajectory,
+        collisions: lp.sim.collisions(),
+        path_length: lp.sim.path_length(),
+        landmarks_observed: lp.seen.iter().copied().collect(),
+        estimates,
+        final_score,
+        planning_ms: PlanningMs::from_samples(&planning),
+        steps,
+        stop_reason,
+        tfg_edges: lp.surfaces.edges(),
+        tfg_vertices: lp.surfaces.vertex_count(),
+        elapsed_ms: started.elapsed().as_secs_f64() * 1000.0,
+    })
+}
+
+/// The part of a polyline after the point nearest to `p` (starting at `p`). `O(n)`.
+fn remaining_path(path: &[[f64; 2]], p: [f64; 2]) -> Vec<[f64; 2]> {
+    if path.len() < 2 {
+        return path.to_vec();
+    }
+    let mut best = (f64::INFINITY, 0usize);
+    for i in 0..path.len() - 1 {
+        let d = crate::geom::point_segment_distance(&pt(p), &pt(path[i]), &pt(path[i + 1]));
+        if d < best.0 {
+            best = (d, i);
+        }
+    }
+    let mut out = vec![p];
+    out.extend_from_slice(&path[best.1 + 1..]);
+    out
+}

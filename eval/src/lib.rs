@@ -26,10 +26,14 @@
 //! assert_eq!(audit_collisions(&world, sim.trajectory()).len(), sim.collisions());
 //! ```
 
+pub mod coverage;
 pub mod error;
 pub mod explore;
 pub mod geom;
+pub mod nbv;
 pub mod plot;
+pub mod qualmap;
 pub mod record;
 pub mod sim;
+pub mod surfaces;
 pub mod world;

@@ -1,0 +1,206 @@
+//! Obstacle surfaces from range scans, as the explorer's known obstacle map.
+//!
+//! Each scan's returns, placed in the world with the pose estimate, are split into runs
+//! of consecutive beams whose hit points lie within `max_gap` of each other (a larger
+//! jump is a depth discontinuity); each run is simplified into line segments by
+//! Douglas–Peucker with tolerance `tolerance`. A new segment is kept only if some part of
+//! it is farther than `merge_distance` from the surfaces already known (so re-observing
+//! a wall does not duplicate it). The known surfaces, plus the landmark cylinders at
+//! their estimated positions, form an `ObstacleSet` for planning and control.
+//! `O(N)` per scan for `N` beams plus `O(S log n)` look-ups for `S` new segments.
+
+use serde::{Deserialize, Serialize};
+use topo_graph::collision::{ObstacleSet, Point};
+
+use crate::error::EvalError;
+use crate::record::TfgEdge;
+use crate::sim::RangeScan;
+
+/// Parameters of the surface extraction.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SurfaceParams {
+    /// Largest distance between consecutive hit points of one surface (m).
+    pub max_gap: f64,
+    /// Douglas–Peucker tolerance (m).
+    pub tolerance: f64,
+    /// A new segment within this distance of known surfaces everywhere is dropped (m).
+    pub merge_distance: f64,
+    /// Returns beyond this range are ignored (m); farther returns are less precise.
+    pub max_range: f64,
+}
+
+impl Default for SurfaceParams {
+    fn default() -> Self {
+        SurfaceParams {
+            max_gap: 0.35,
+            tolerance: 0.04,
+            merge_distance: 0.08,
+            max_range: 5.0,
+        }
+    }
+}
+
+/// The known obstacle surfaces (see the module documentation).
+#[derive(Debug, Clone)]
+pub struct SurfaceMap {
+    params: SurfaceParams,
+    segments: Vec<(Point, Point)>,
+    set: ObstacleSet,
+}
+
+fn dp(points: &[Point], tol: f64, out: &mut Vec<(Point, Point)>) {
+    let n = points.len();
+    if n < 2 {
+        return;
+    }
+    let (a, b) = (points[0], points[n - 1]);
+    let mut worst = (0usize, 0.0f64);
+    for (i, p) in points.iter().enumerate().take(n - 1).skip(1) {
+        let d = crate::geom::point_segment_distance(p, &a, &b);
+        if d > worst.1 {
+            worst = (i, d);
+        }
+    }
+    if worst.1 > tol {
+        dp(&points[..=worst.0], tol, out);
+        dp(&points[worst.0..], tol, out);
+    } else {
+        out.push((a, b));
+    }
+}
+
+impl SurfaceMap {
+    /// An empty map.
+    pub fn new(params: SurfaceParams) -> SurfaceMap {
+        SurfaceMap {
+            params,
+            segments: Vec::new(),
+            set: ObstacleSet::new(),
+        }
+    }
+
+    /// Integrate one scan taken at the estimated pose `[x, y, θ]`. Returns the boxes
+    /// `(min, max)` of the segments added (for roadmap repair).
+    pub fn integrate(
+        &mut self,
+        pose: [f64; 3],
+        scan: &RangeScan,
+    ) -> Result<Vec<(Point, Point)>, EvalError> {
+        let mut runs: Vec<Vec<Point>> = Vec::new();
+        let mut cur: Vec<Point> = Vec::new();
+        for (a, r) in scan.angles.iter().zip(&scan.ranges) {
+            let hit = r.filter(|r| *r <= self.params.max_range).map(|r| {
+                let th = pose[2] + a;
+                Point::new(pose[0] + r * th.cos(), pose[1] + r * th.sin())
+            });
+            match hit {
+                Some(p) => {
+                    if let Some(q) = cur.last()
+                        && (p - q).norm() > self.params.max_gap
+                    {
+                        runs.push(std::mem::take(&mut cur));
+                    }
+                    cur.push(p);
+                }
+                None => {
+                    if !cur.is_empty() {
+                        runs.push(std::mem::take(&mut cur));
+                    }
+                }
+            }
+        }
+        if !cur.is_empty() {
+            // The scan is circular: join the last run to the first when they meet.
+            if let (Some(first), Some(q)) = (runs.first_mut(), cur.last())
+                && scan.ranges.first().is_some_and(|r| r.is_some())
+                && first
+                    .first()
+                    .is_some_and(|p| (p - q).norm() <= self.params.max_gap)
+            {
+                cur.append(first);
+                *first = cur;
+            } else {
+                runs.push(cur);
+            }
+        }
+        let mut segs = Vec::new();
+        for run in &runs {
+            if run.len() >= 2 {
+                dp(run, self.params.tolerance, &mut segs);
+            }
+        }
+        let mut boxes = Vec::new();
+        for (a, b) in segs {
+            if (b - a).norm() < 1e-6 {
+                continue;
+            }
+            let md = self.params.merge_distance;
+            if !self.segments.is_empty() && self.set.segment_distance(a, b, md) <= md {
+                // Known near one end or the middle: keep it only if some part is new.
+                let mid = Point::new(0.5 * (a.x + b.x), 0.5 * (a.y + b.y));
+                let new_part = [a, mid, b]
+                    .iter()
+                    .any(|p| self.set.segment_distance(*p, *p, md) > md);
+                if !new_part {
+                    continue;
+                }
+            }
+            self.set
+                .add_segment(a, b)
+                .map_err(|e| EvalError::Upstream(e.to_string()))?;
+            self.segments.push((a, b));
+            boxes.push((
+                Point::new(a.x.min(b.x), a.y.min(b.y)),
+                Point::new(a.x.max(b.x), a.y.max(b.y)),
+            ));
+        }
+        Ok(boxes)
+    }
+
+    /// The known segments.
+    pub fn segments(&self) -> &[(Point, Point)] {
+        &self.segments
+    }
+
+    /// Distance from `p` to the nearest known surface (`f64::INFINITY` when none).
+    /// `O(log n)`.
+    pub fn distance(&self, p: Point) -> f64 {
+        self.set.distance(p)
+    }
+
+    /// The segments as record edges.
+    pub fn edges(&self) -> Vec<TfgEdge> {
+        self.segments
+            .iter()
+            .map(|(a, b)| TfgEdge {
+                a: [a.x, a.y],
+                b: [b.x, b.y],
+            })
+            .collect()
+    }
+
+    /// Number of distinct segment end points (vertices).
+    pub fn vertex_count(&self) -> usize {
+        let mut v: Vec<[i64; 2]> = self
+            .segments
+            .iter()
+            .flat_map(|(a, b)| [*a, *b])
+            .map(|p| [(p.x * 1e4).round() as i64, (p.y * 1e4).round() as i64])
+            .collect();
+        v.sort_unstable();
+        v.dedup();
+        v.len()
+    }
+
+    /// The surfaces plus landmark cylinders (`(centre, radius)`) as one obstacle set.
+    /// `O(n log n)`.
+    pub fn obstacle_set(&self, cylinders: &[([f64; 2], f64)]) -> Result<ObstacleSet, EvalError> {
+        let mut set = self.set.clone();
+        for (c, r) in cylinders {
+            set.add_circle(Point::new(c[0], c[1]), *r)
+                .map_err(|e| EvalError::Upstream(e.to_string()))?;
+        }
+        Ok(set)
+    }
+}
