@@ -1,5 +1,12 @@
 //! `qexplore bench propagation [--seed N]`: approximate propagation methods against the
 //! exact marginals on random small triplet graphs, plus scaling tables.
+//!
+//! Graphs: 8–16 random ordered triplets of 4 landmarks at random positions, each observed
+//! with probability 0.4 by an estimate peaked at its true state. Statistics cover the
+//! triplets that belong to at least one factor (`nodes_compared`): `max_abs` per graph
+//! (largest |P_exact − P_method| over its triplets and states), `kl` = KL(exact ‖ method)
+//! per triplet (`kl_unobserved`: unobserved triplets only), `argmax_agree` the fraction of
+//! triplets whose most probable state matches, `ms` the median time per graph.
 
 use std::time::Instant;
 
@@ -29,6 +36,12 @@ pub struct Args {
     /// Largest 4-landmark graph (in ordered triplets) of the exact timing table.
     #[arg(long, default_value_t = 22)]
     pub max_exact_nodes: usize,
+    /// Loopy BP damping (new = (1−λ)·computed + λ·old).
+    #[arg(long, default_value_t = BpParams::default().damping)]
+    pub bp_damping: f64,
+    /// Loopy BP iteration cap.
+    #[arg(long, default_value_t = BpParams::default().max_iters)]
+    pub bp_iters: usize,
 }
 
 #[derive(Serialize)]
@@ -148,11 +161,23 @@ pub fn run(args: Args) -> CliResult {
     if !(4..=30).contains(&args.max_landmarks) {
         return Err(CliError::bad("--max-landmarks must be in 4..=30"));
     }
+    if !(0.0..1.0).contains(&args.bp_damping) || args.bp_iters == 0 {
+        return Err(CliError::bad(
+            "--bp-damping must be in [0, 1) and --bp-iters at least 1",
+        ));
+    }
     let mut rng = ChaCha8Rng::seed_from_u64(args.seed);
     let exact_params = ExactParams::default();
     let methods: [(&str, Method); 2] = [
         ("greedy", Method::Greedy),
-        ("bp", Method::LoopyBp(BpParams::default())),
+        (
+            "bp",
+            Method::LoopyBp(BpParams {
+                damping: args.bp_damping,
+                max_iters: args.bp_iters,
+                ..BpParams::default()
+            }),
+        ),
     ];
     struct Acc {
         max_abs: Vec<f64>,
@@ -182,7 +207,7 @@ pub fn run(args: Args) -> CliResult {
                 "could not draw enough consistent random graphs"
             )));
         }
-        let nodes = rng.random_range(6..=14);
+        let nodes = rng.random_range(8..=16);
         let g = random_graph(&mut rng, 4, nodes, 0.4);
         if g.num_factors() == 0 {
             continue;
@@ -194,7 +219,16 @@ pub fn run(args: Args) -> CliResult {
         };
         exact_ms.push(ms_since(t));
         done += 1;
-        compared += ex.ids.len();
+        // only triplets in some factor: the others are the same under every method
+        let in_factor: std::collections::HashSet<TripletId> = g
+            .factors()
+            .into_iter()
+            .flat_map(|(a, b, c)| [a, b, c])
+            .collect();
+        let cmp: Vec<usize> = (0..ex.ids.len())
+            .filter(|&v| in_factor.contains(&ex.ids[v]))
+            .collect();
+        compared += cmp.len();
         for (acc, (_, m)) in accs.iter_mut().zip(&methods) {
             let t = Instant::now();
             let ap = g
@@ -202,7 +236,7 @@ pub fn run(args: Args) -> CliResult {
                 .map_err(|e| CliError::Internal(anyhow::anyhow!(e)))?;
             acc.ms.push(ms_since(t));
             let mut worst: f64 = 0.0;
-            for v in 0..ex.ids.len() {
+            for &v in &cmp {
                 let (pe, pa) = (ex.dists[v].probs(), ap.dists[v].probs());
                 for k in 0..NUM_STATES {
                     worst = worst.max((pe[k] - pa[k]).abs());
