@@ -1,4 +1,5 @@
 //! CLI tests of `compose-table`, `propagate` and `bench propagation`.
+#![allow(clippy::needless_range_loop)]
 
 use crate::common::{json, run};
 use std::io::Write;

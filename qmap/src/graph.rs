@@ -561,6 +561,34 @@ mod tests {
     }
 
     #[test]
+    fn perm_links_carry_observations_to_other_orderings() {
+        let mut g = TripletGraph::new(GraphParams {
+            auto_factors: true,
+            perm_links: true,
+        });
+        let s = State::new(6).unwrap();
+        g.observe([1, 2, 3], Some(Dist::one_hot(s))).unwrap();
+        g.add_node([2, 1, 3]).unwrap();
+        g.add_node([1, 3, 2]).unwrap();
+        let m = g.propagate(&Method::Greedy).unwrap();
+        assert_eq!(m.get([2, 1, 3]).unwrap(), &Dist::one_hot(s.swap()));
+        let ac = m.get([1, 3, 2]).unwrap();
+        let want = default_perm_tables().get(Perm::AcB).forward(&Dist::one_hot(s));
+        for k in 0..20 {
+            assert!((ac.probs()[k] - want.probs()[k]).abs() < 1e-12);
+        }
+        // exact agrees with brute force with the pairwise links in the model
+        let model = g.model().unwrap();
+        let e = exact(&model, &ExactParams::default()).unwrap();
+        let b = crate::propagate::brute_force(&model, 10_000).unwrap();
+        for v in 0..3 {
+            for k in 0..20 {
+                assert!((e.marginals[v][k] - b.marginals[v][k]).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[test]
     fn perm_links_join_each_pair_once() {
         let mut g = TripletGraph::new(GraphParams {
             auto_factors: false,
