@@ -573,7 +573,9 @@ mod tests {
         let m = g.propagate(&Method::Greedy).unwrap();
         assert_eq!(m.get([2, 1, 3]).unwrap(), &Dist::one_hot(s.swap()));
         let ac = m.get([1, 3, 2]).unwrap();
-        let want = default_perm_tables().get(Perm::AcB).forward(&Dist::one_hot(s));
+        let want = default_perm_tables()
+            .get(Perm::AcB)
+            .forward(&Dist::one_hot(s));
         for k in 0..20 {
             assert!((ac.probs()[k] - want.probs()[k]).abs() < 1e-12);
         }
