@@ -446,6 +446,18 @@ impl CompositionTable {
         out
     }
 
+    /// Largest total-variation distance `½Σ_k |T − U|` of any row to another table.
+    /// `O(8000)`.
+    pub fn max_tv(&self, other: &CompositionTable) -> f64 {
+        (0..N * N)
+            .map(|r| {
+                0.5 * (0..N)
+                    .map(|k| (self.dense[r * N + k] - other.dense[r * N + k]).abs())
+                    .sum::<f64>()
+            })
+            .fold(0.0, f64::max)
+    }
+
     /// Mean over the 400 rows of the total-variation distance `½Σ_k |T − U|` to another
     /// table. `O(8000)`.
     pub fn mean_tv(&self, other: &CompositionTable) -> f64 {

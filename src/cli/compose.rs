@@ -27,6 +27,18 @@ pub struct Args {
     /// Also write the compact binary form (the format of qmap/data/compose_table.bin).
     #[arg(long, value_name = "FILE")]
     pub write_bin: Option<PathBuf>,
+    /// Also estimate an independent reference table with this many samples per pair (seed
+    /// + 1) and report the mean total-variation distance per row to it (`tv_check`).
+    #[arg(long, value_name = "N")]
+    pub tv_against_samples: Option<u32>,
+}
+
+#[derive(Serialize)]
+struct TvCheck {
+    samples: u32,
+    seed: u64,
+    mean_tv: f64,
+    max_tv: f64,
 }
 
 #[derive(Serialize)]
@@ -37,6 +49,8 @@ struct Out {
     seed: u64,
     nonzeros: usize,
     elapsed_ms: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    tv_check: Option<TvCheck>,
     table: Vec<Vec<Vec<f64>>>,
 }
 
@@ -92,12 +106,32 @@ pub fn run(args: Args) -> CliResult {
         std::fs::write(path, table.to_bytes())
             .map_err(|e| CliError::bad(format!("cannot write {}: {e}", path.display())))?;
     }
+    let tv_check = match args.tv_against_samples {
+        None => None,
+        Some(0) => return Err(CliError::bad("--tv-against-samples must be at least 1")),
+        Some(n) => {
+            let seed = table.seed().wrapping_add(1);
+            let reference = CompositionTable::generate(&TableParams {
+                samples: n,
+                seed,
+                bbox: table.bbox(),
+            })
+            .map_err(|e| CliError::bad(e.to_string()))?;
+            Some(TvCheck {
+                samples: n,
+                seed,
+                mean_tv: table.mean_tv(&reference),
+                max_tv: table.max_tv(&reference),
+            })
+        }
+    };
     emit_json(&Out {
         bbox: table.bbox(),
         samples: table.samples(),
         seed: table.seed(),
         nonzeros: table.nnz(),
         elapsed_ms,
+        tv_check,
         table: table.nested(),
     })
 }
