@@ -169,7 +169,32 @@ impl Potential {
     /// Cost: `O(n^arity)` dense multiply-adds (vectorised, zero inputs skipped) when every
     /// other input is given, `O(n²)` when one of the two others is uniform (ternary),
     /// `O(n)` when all others are uniform.
-    pub fn message(&self, inputs: &[Option<&[f64]>], target: usize, out: &mut [f64]) {
+    ///
+    /// Errors (nothing written) when `inputs` does not have one entry per variable,
+    /// `target` is out of range, or `out` or a given input does not have length `n`.
+    pub fn message(
+        &self,
+        inputs: &[Option<&[f64]>],
+        target: usize,
+        out: &mut [f64],
+    ) -> Result<(), QmapError> {
+        let n = self.n;
+        if inputs.len() != self.arity
+            || target >= self.arity
+            || out.len() != n
+            || inputs.iter().flatten().any(|x| x.len() != n)
+        {
+            return Err(QmapError::InvalidModel(format!(
+                "message of a potential over {} variables with {n} states: wrong input, \
+                 target or output size",
+                self.arity
+            )));
+        }
+        self.message_unchecked(inputs, target, out);
+        Ok(())
+    }
+
+    fn message_unchecked(&self, inputs: &[Option<&[f64]>], target: usize, out: &mut [f64]) {
         let n = self.n;
         out.iter_mut().for_each(|x| *x = 0.0);
         let mut oth = [0usize; 2];
@@ -295,8 +320,21 @@ impl Potential {
 
     /// All three (or two) messages at once from full inputs:
     /// `outs[t][x_t] = Σ ψ(x)·Π_{p≠t} in_p(x_p)`. `O(n^arity)` dense multiply-adds.
-    pub fn messages_all(&self, inputs: &[&[f64]], outs: &mut [Vec<f64>]) {
+    ///
+    /// Errors (nothing written) when the number or length of inputs or outputs is wrong.
+    pub fn messages_all(&self, inputs: &[&[f64]], outs: &mut [Vec<f64>]) -> Result<(), QmapError> {
         let n = self.n;
+        if inputs.len() != self.arity
+            || outs.len() != self.arity
+            || inputs.iter().any(|x| x.len() != n)
+            || outs.iter().any(|x| x.len() != n)
+        {
+            return Err(QmapError::InvalidModel(format!(
+                "messages of a potential over {} variables with {n} states: wrong input or \
+                 output sizes",
+                self.arity
+            )));
+        }
         for o in outs.iter_mut() {
             o.iter_mut().for_each(|x| *x = 0.0);
         }
@@ -330,6 +368,7 @@ impl Potential {
                 }
             }
         }
+        Ok(())
     }
 }
 
@@ -637,7 +676,7 @@ pub fn greedy(model: &Model) -> Result<Marginals, QmapError> {
                 inputs[q] = Some(&marg[v as usize]);
             }
         }
-        pot.message(&inputs[..fac.arity as usize], pos, buf);
+        pot.message_unchecked(&inputs[..fac.arity as usize], pos, buf);
         if normalize(buf) > 0.0 {
             Some(isc_of(buf))
         } else {
@@ -1396,7 +1435,7 @@ pub fn loopy_bp(model: &Model, params: &BpParams) -> Result<Marginals, QmapError
             let a = fac.arity as usize;
             let pot = &model.potentials[fac.potential as usize];
             let ins: Vec<&[f64]> = (0..a).map(|p| v2f[f * 3 + p].as_slice()).collect();
-            pot.messages_all(&ins, &mut outs[..a]);
+            pot.messages_all(&ins, &mut outs[..a])?;
             for (p, o) in outs.iter_mut().enumerate().take(a) {
                 if normalize(o) <= 0.0 {
                     o.copy_from_slice(&uni);
@@ -1660,7 +1699,7 @@ mod tests {
         let ins = [Some(&a[..]), Some(&b[..]), Some(&c[..])];
         for t in 0..3 {
             let mut out = [0.0; 2];
-            pot.message(&ins, t, &mut out);
+            pot.message(&ins, t, &mut out).unwrap();
             let mut want = [0.0; 2];
             for i in 0..2 {
                 for j in 0..2 {
@@ -1685,8 +1724,8 @@ mod tests {
                 let half = [0.5, 0.5];
                 ins3[u] = Some(&half[..]);
                 let (mut o2, mut o3) = ([0.0; 2], [0.0; 2]);
-                pot.message(&ins2, t, &mut o2);
-                pot.message(&ins3, t, &mut o3);
+                pot.message(&ins2, t, &mut o2).unwrap();
+                pot.message(&ins3, t, &mut o3).unwrap();
                 assert!((o2[0] / (o2[0] + o2[1]) - o3[0] / (o3[0] + o3[1])).abs() < 1e-15);
             }
         }
