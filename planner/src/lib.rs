@@ -11,6 +11,7 @@ pub mod gain;
 pub mod geom;
 pub mod nbv;
 pub mod pursuit;
+pub mod scenario;
 
 pub use error::PlannerError;
 pub use geom::Pose2;

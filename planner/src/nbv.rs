@@ -1,1 +1,608 @@
-//! `nbv` (being written).
+//! The next-best-view decision and the embeddable planner.
+//!
+//! **Score** of a candidate = `w_info·(observed + composed + explore)` − `w_collision·P_max`
+//! − `w_path·cost`, with the gain terms of [`crate::gain`], P_max the worst collision
+//! probability along its PRM path ([`crate::focused`]: pose covariance predicted along the
+//! path with the odometry noise and the range–bearing measurements of visible landmarks,
+//! whose own covariance is added to the measurement noise; nearest obstacle point from the
+//! known obstacles), and the PRM path cost. The collision term needs the path, so it is
+//! evaluated for the `collision_top` best candidates by the other terms (lazy evaluation:
+//! the penalty only lowers scores); the best of those becomes the goal.
+//!
+//! **Embeddable API.** [`NbvPlanner`] is the one object a host calls each cycle:
+//! odometry and landmark observations (and optionally its own pose estimate) in; a velocity
+//! command from the regulated pure-pursuit controller, and the ranked next-best viewpoints
+//! with their score terms, out. The host also supplies what it maps: known obstacles (e.g.
+//! its TFG's `to_obstacles()`), frontiers, and triplet ISCs from its qualitative map.
+//! No dependency on any simulator.
+
+use crate::belief::{Belief, BeliefParams, Observation, Odometry, SensorNoise, range_bearing};
+use crate::candidates::{
+    Candidate, CandidateKind, CandidateParams, Frontier, generate, price, visible_landmarks,
+};
+use crate::error::PlannerError;
+use crate::focused::{CollisionModel, NearestObstacle, collision_probability};
+use crate::gain::{
+    GainContext, GainParams, GainTerms, LandmarkGauss, TripletMap, belief_landmarks,
+};
+use crate::geom::{Pose2, dist, wrap_angle};
+use crate::pursuit::{Clearance, PurePursuit, PursuitCommand, PursuitParams, PursuitStatus};
+use nalgebra::{Matrix2, Matrix3};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::time::Instant;
+use topo_graph::prm::{Prm, PrmParams};
+use topo_graph::{DiscChecker, ObstacleSet, Point, ValidityChecker};
+
+/// Weights and switches of the decision.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct NbvParams {
+    /// Candidate generation.
+    pub candidates: CandidateParams,
+    /// Gain model.
+    pub gain: GainParams,
+    /// Weight of the information gain.
+    pub info_weight: f64,
+    /// Exploration value of a frontier per metre of its size.
+    pub explore_weight: f64,
+    /// Weight of the worst collision probability along the path.
+    pub collision_weight: f64,
+    /// Weight of the path cost (per metre).
+    pub path_weight: f64,
+    /// Collision model.
+    pub collision_model: CollisionModel,
+    /// Candidates (best by the other terms) whose path collision risk is evaluated.
+    pub collision_top: usize,
+    /// Path discretisation for the collision prediction (m).
+    pub path_step: f64,
+    /// Robot radius (m).
+    pub robot_radius: f64,
+    /// Line-of-sight margin at a landmark (its cylinder radius, m).
+    pub landmark_clearance: f64,
+    /// Alternatives reported with a decision.
+    pub report_top: usize,
+    /// PRM parameters.
+    pub prm: PrmParams,
+}
+
+impl Default for NbvParams {
+    fn default() -> Self {
+        NbvParams {
+            candidates: CandidateParams::default(),
+            gain: GainParams::default(),
+            info_weight: 1.0,
+            explore_weight: 0.3,
+            collision_weight: 5.0,
+            path_weight: 0.05,
+            collision_model: CollisionModel::HalfPlane,
+            collision_top: 12,
+            path_step: 0.25,
+            robot_radius: 0.2,
+            landmark_clearance: 0.3,
+            report_top: 10,
+            prm: PrmParams::default(),
+        }
+    }
+}
+
+/// A scored candidate with its score terms.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScoredCandidate {
+    /// The viewpoint.
+    pub pose: Pose2,
+    /// Why it was generated.
+    pub kind: CandidateKind,
+    /// Landmarks it would see.
+    pub visible: Vec<u32>,
+    /// Gain terms.
+    pub gain: GainTerms,
+    /// PRM path cost (m).
+    pub path_cost: f64,
+    /// Worst collision probability along its path (`None` if not evaluated).
+    pub collision: Option<f64>,
+    /// The score (with the collision term only when evaluated).
+    pub score: f64,
+}
+
+/// One planning decision.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Decision {
+    /// The chosen viewpoint.
+    pub goal: ScoredCandidate,
+    /// Its PRM path from the robot (shortened).
+    pub path: Vec<[f64; 2]>,
+    /// Ranked alternatives (the goal first), at most `report_top`.
+    pub ranked: Vec<ScoredCandidate>,
+    /// Candidates generated (valid).
+    pub candidates: usize,
+    /// Of those, reachable on the PRM.
+    pub reachable: usize,
+    /// Triplets the map knows.
+    pub triplets: usize,
+    /// Wall time of the decision (ms).
+    pub elapsed_ms: f64,
+}
+
+/// Everything a decision reads.
+pub struct PlanContext<'a> {
+    /// The metric belief.
+    pub belief: &'a Belief,
+    /// Triplet views and ISCs.
+    pub map: &'a TripletMap,
+    /// Known obstacles (TFG edges, walls).
+    pub obstacles: &'a ObstacleSet,
+    /// Frontiers.
+    pub frontiers: &'a [Frontier],
+    /// Region [xmin, ymin, xmax, ymax].
+    pub bounds: [f64; 4],
+}
+
+/// Predict the worst collision probability along a polyline path from the belief's pose:
+/// pose-only EKF (odometry noise per leg; range–bearing updates from visible landmarks
+/// with their covariance added to the measurement noise). O(T·L).
+pub fn path_collision_risk(
+    path: &[[f64; 2]],
+    belief: &Belief,
+    landmarks: &BTreeMap<u32, LandmarkGauss>,
+    lm_cov: &BTreeMap<u32, Matrix2<f64>>,
+    obstacles: &dyn NearestObstacle,
+    params: &NbvParams,
+) -> f64 {
+    let bp: &BeliefParams = belief.params();
+    let sensor: SensorNoise = bp.sensor;
+    let mut pose = belief.pose();
+    let mut p: Matrix3<f64> = belief.pose_covariance();
+    let mut worst: f64 = 0.0;
+    let mut pts: Vec<Pose2> = Vec::new();
+    for w in path.windows(2) {
+        let seg = dist(w[0], w[1]);
+        let n = (seg / params.path_step).ceil().max(1.0) as usize;
+        let th = (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0]);
+        for k in 1..=n {
+            let t = k as f64 / n as f64;
+            pts.push(Pose2::new(
+                w[0][0] + t * (w[1][0] - w[0][0]),
+                w[0][1] + t * (w[1][1] - w[0][1]),
+                th,
+            ));
+        }
+    }
+    for q in pts {
+        let ds = dist(pose.xy(), q.xy());
+        let odo = Odometry {
+            ds,
+            dtheta: wrap_angle(q.theta - pose.theta),
+        };
+        let (_, f, g) = crate::belief::motion_model(pose, odo);
+        p = f * p * f.transpose() + g * bp.odometry.covariance(odo) * g.transpose();
+        pose = q;
+        for (id, l) in landmarks {
+            if !crate::focused::visible(&pose, l.mean, &sensor) {
+                continue;
+            }
+            let Some((_, hp, hl)) = range_bearing(pose, l.mean) else {
+                continue;
+            };
+            let lc = lm_cov.get(id).copied().unwrap_or_else(Matrix2::zeros);
+            let r = Matrix2::new(
+                sensor.range_sigma.powi(2),
+                0.0,
+                0.0,
+                sensor.bearing_sigma.powi(2),
+            ) + hl * lc * hl.transpose();
+            let s = hp * p * hp.transpose() + r;
+            if let Some(si) = s.try_inverse() {
+                let k = p * hp.transpose() * si;
+                p -= k * hp * p;
+                p = (p + p.transpose()) * 0.5;
+            }
+        }
+        if let Some(o) = obstacles.nearest_obstacle(q.xy()) {
+            let c2 = p.fixed_view::<2, 2>(0, 0).into_owned();
+            worst = worst.max(collision_probability(
+                q.xy(),
+                &c2,
+                o,
+                params.robot_radius,
+                params.collision_model,
+            ));
+        }
+    }
+    worst
+}
+
+/// One planning decision over a context and a PRM (grown/validated lazily in place).
+/// O(C·T_v·S) for C candidates, plus the PRM search.
+pub fn decide(
+    ctx: &PlanContext<'_>,
+    prm: &mut Prm,
+    params: &NbvParams,
+) -> Result<Decision, PlannerError> {
+    let t0 = Instant::now();
+    let checker = DiscChecker::new(ctx.obstacles, params.robot_radius)
+        .map_err(|e| PlannerError::Topo(e.to_string()))?;
+    let robot = ctx.belief.pose();
+    let landmarks = ctx.belief.landmarks();
+    let cands = generate(
+        robot,
+        &landmarks,
+        ctx.map,
+        ctx.frontiers,
+        &checker,
+        ctx.bounds,
+        &params.candidates,
+    );
+    let n_generated = cands.len();
+    let cost_map = prm
+        .cost_map(&checker, Point::new(robot.x, robot.y))
+        .map_err(|e| PlannerError::Topo(e.to_string()))?;
+    let cands = price(cands, &cost_map, &checker);
+    if cands.is_empty() {
+        return Err(PlannerError::NoCandidate(format!(
+            "{n_generated} candidates generated, none reachable on the PRM"
+        )));
+    }
+    let gauss = belief_landmarks(ctx.belief);
+    let lm_cov: BTreeMap<u32, Matrix2<f64>> = ctx
+        .belief
+        .landmark_ids()
+        .into_iter()
+        .filter_map(|id| ctx.belief.landmark(id).map(|(_, c)| (id, c)))
+        .collect();
+    let sensor = ctx.belief.params().sensor;
+    let gctx = GainContext::new(&gauss, ctx.map, &params.gain, sensor.max_range);
+    let mut scored: Vec<ScoredCandidate> = cands
+        .par_iter()
+        .map(|c: &Candidate| -> Result<ScoredCandidate, PlannerError> {
+            let visible = visible_landmarks(
+                c.pose,
+                &landmarks,
+                ctx.obstacles,
+                sensor.max_range,
+                sensor.fov,
+                params.landmark_clearance,
+            );
+            let mut gain = gctx.gain(c.pose.xy(), &visible);
+            if let CandidateKind::Frontier(i) = c.kind {
+                gain.explore = params.explore_weight
+                    * ctx.frontiers.get(i).map(|f| f.size.max(0.0)).unwrap_or(0.0);
+            }
+            let score = params.info_weight * gain.total() - params.path_weight * c.path_cost;
+            Ok(ScoredCandidate {
+                pose: c.pose,
+                kind: c.kind,
+                visible,
+                gain,
+                path_cost: c.path_cost,
+                collision: None,
+                score,
+            })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let order = |a: &ScoredCandidate, b: &ScoredCandidate| {
+        b.score
+            .total_cmp(&a.score)
+            .then(a.pose.x.total_cmp(&b.pose.x))
+            .then(a.pose.y.total_cmp(&b.pose.y))
+    };
+    scored.sort_by(order);
+    // Lazy collision evaluation of the best few.
+    let top = params.collision_top.max(1).min(scored.len());
+    let paths: Vec<Option<Vec<[f64; 2]>>> = scored[..top]
+        .par_iter()
+        .map(|s| {
+            cost_map
+                .path_to(&checker, Point::new(s.pose.x, s.pose.y))
+                .map(|p| p.points.iter().map(|q| [q.x, q.y]).collect())
+        })
+        .collect();
+    let risks: Vec<Option<f64>> = paths
+        .par_iter()
+        .map(|p| {
+            p.as_ref()
+                .map(|p| path_collision_risk(p, ctx.belief, &gauss, &lm_cov, ctx.obstacles, params))
+        })
+        .collect();
+    let mut head: Vec<(ScoredCandidate, Option<Vec<[f64; 2]>>)> =
+        scored.drain(..top).zip(paths).collect();
+    for ((s, _), r) in head.iter_mut().zip(&risks) {
+        s.collision = *r;
+        s.score -= params.collision_weight * r.unwrap_or(1.0);
+    }
+    head.sort_by(|a, b| order(&a.0, &b.0));
+    let Some(best_idx) = head.iter().position(|h| h.1.is_some()) else {
+        return Err(PlannerError::NoCandidate(
+            "no path to the best candidates".into(),
+        ));
+    };
+    let (goal, path) = head[best_idx].clone();
+    let path = path.unwrap_or_default();
+    let mut ranked: Vec<ScoredCandidate> = head.into_iter().map(|h| h.0).collect();
+    ranked.extend(scored);
+    ranked.truncate(params.report_top.max(1));
+    Ok(Decision {
+        goal,
+        path,
+        ranked,
+        candidates: n_generated,
+        reachable: cands.len(),
+        triplets: ctx.map.records.len(),
+        elapsed_ms: t0.elapsed().as_secs_f64() * 1e3,
+    })
+}
+
+/// Parameters of the embeddable planner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PlannerParams {
+    /// Decision parameters.
+    pub nbv: NbvParams,
+    /// Belief parameters.
+    pub belief: BeliefParams,
+    /// Controller parameters.
+    pub pursuit: PursuitParams,
+    /// Replan at least every this many cycles while driving (0 = only on arrival).
+    pub replan_period: usize,
+    /// Minimum spacing of recorded triplet views (m).
+    pub min_view_spacing: f64,
+}
+
+impl Default for PlannerParams {
+    fn default() -> Self {
+        PlannerParams {
+            nbv: NbvParams::default(),
+            belief: BeliefParams::default(),
+            pursuit: PursuitParams::default(),
+            replan_period: 0,
+            min_view_spacing: 0.3,
+        }
+    }
+}
+
+/// One cycle's input.
+#[derive(Debug, Clone, Default)]
+pub struct CycleInput<'a> {
+    /// Odometry since the last cycle.
+    pub odometry: Option<Odometry>,
+    /// Landmark detections of this cycle.
+    pub observations: &'a [Observation],
+    /// The host's own pose estimate and covariance, if it has one (replaces the EKF pose).
+    pub host_pose: Option<(Pose2, Matrix3<f64>)>,
+    /// Cycle time (s).
+    pub dt: f64,
+}
+
+/// One cycle's output.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CycleOutput {
+    /// The velocity command.
+    pub command: PursuitCommand,
+    /// Whether a new decision was taken this cycle.
+    pub replanned: bool,
+    /// The current goal, if any.
+    pub goal: Option<Pose2>,
+    /// Ranked next-best viewpoints of the current decision (empty before the first).
+    pub ranked: Vec<ScoredCandidate>,
+    /// Pose estimate after this cycle.
+    pub pose: Pose2,
+}
+
+/// The embeddable next-best-view planner. See the module documentation.
+pub struct NbvPlanner {
+    params: PlannerParams,
+    belief: Belief,
+    map: TripletMap,
+    pursuit: PurePursuit,
+    obstacles: ObstacleSet,
+    frontiers: Vec<Frontier>,
+    bounds: [f64; 4],
+    prm: Option<Prm>,
+    decision: Option<Decision>,
+    since_plan: usize,
+    failed: Option<PlannerError>,
+}
+
+struct ObstacleClearance<'a>(&'a ObstacleSet, f64);
+
+impl Clearance for ObstacleClearance<'_> {
+    fn clearance(&self, p: [f64; 2]) -> f64 {
+        self.0.distance(Point::new(p[0], p[1])) - self.1
+    }
+}
+
+impl Clearance for DiscChecker<'_> {
+    fn clearance(&self, p: [f64; 2]) -> f64 {
+        ValidityChecker::clearance(self, Point::new(p[0], p[1]))
+    }
+}
+
+impl NbvPlanner {
+    /// A planner for a robot at `start` (covariance `start_cov`) exploring the rectangle
+    /// `bounds` = [xmin, ymin, xmax, ymax].
+    pub fn new(
+        start: Pose2,
+        start_cov: Matrix3<f64>,
+        bounds: [f64; 4],
+        params: PlannerParams,
+    ) -> Result<Self, PlannerError> {
+        crate::error::check_finite("bounds", &bounds)?;
+        if bounds[0] >= bounds[2] || bounds[1] >= bounds[3] {
+            return Err(PlannerError::invalid(
+                "bounds",
+                "need xmin < xmax and ymin < ymax",
+            ));
+        }
+        let belief = Belief::new(start, start_cov, params.belief.clone())?;
+        let pursuit = PurePursuit::new(params.pursuit.clone())?;
+        let mut obstacles = ObstacleSet::new();
+        obstacles
+            .set_bounds(bounds[0], bounds[1], bounds[2], bounds[3])
+            .map_err(|e| PlannerError::Topo(e.to_string()))?;
+        Ok(NbvPlanner {
+            map: TripletMap::new(params.min_view_spacing),
+            params,
+            belief,
+            pursuit,
+            obstacles,
+            frontiers: Vec::new(),
+            bounds,
+            prm: None,
+            decision: None,
+            since_plan: 0,
+            failed: None,
+        })
+    }
+
+    /// Replace the known obstacles (e.g. the host TFG's obstacles; the bounds walls are
+    /// kept). The PRM is rebuilt at the next decision.
+    pub fn set_obstacles(&mut self, mut obstacles: ObstacleSet) -> Result<(), PlannerError> {
+        let b = self.bounds;
+        obstacles
+            .set_bounds(b[0], b[1], b[2], b[3])
+            .map_err(|e| PlannerError::Topo(e.to_string()))?;
+        self.obstacles = obstacles;
+        self.prm = None;
+        Ok(())
+    }
+
+    /// Replace the frontiers.
+    pub fn set_frontiers(&mut self, frontiers: Vec<Frontier>) -> Result<(), PlannerError> {
+        for (i, f) in frontiers.iter().enumerate() {
+            crate::error::check_finite(
+                &format!("frontiers[{i}]"),
+                &[f.position[0], f.position[1], f.size],
+            )?;
+        }
+        self.frontiers = frontiers;
+        Ok(())
+    }
+
+    /// Set a triplet's present ISC from the host's qualitative map.
+    pub fn set_triplet_isc(&mut self, id: [u32; 3], isc: f64) -> Result<(), PlannerError> {
+        self.map.set_isc(id, isc)
+    }
+
+    /// The belief.
+    pub fn belief(&self) -> &Belief {
+        &self.belief
+    }
+
+    /// The triplet bookkeeping.
+    pub fn triplets(&self) -> &TripletMap {
+        &self.map
+    }
+
+    /// The current decision.
+    pub fn decision(&self) -> Option<&Decision> {
+        self.decision.as_ref()
+    }
+
+    /// The last planning failure (e.g. no reachable candidate), cleared by a success.
+    pub fn last_failure(&self) -> Option<&PlannerError> {
+        self.failed.as_ref()
+    }
+
+    /// The known obstacles.
+    pub fn obstacles(&self) -> &ObstacleSet {
+        &self.obstacles
+    }
+
+    /// Take a new decision now (building the PRM if needed) and start following its path.
+    pub fn replan(&mut self) -> Result<&Decision, PlannerError> {
+        let checker = DiscChecker::new(&self.obstacles, self.params.nbv.robot_radius)
+            .map_err(|e| PlannerError::Topo(e.to_string()))?;
+        if self.prm.is_none() {
+            let b = self.bounds;
+            let prm = Prm::build(
+                &checker,
+                Point::new(b[0], b[1]),
+                Point::new(b[2], b[3]),
+                self.params.nbv.prm.clone(),
+            )
+            .map_err(|e| PlannerError::Topo(e.to_string()))?;
+            self.prm = Some(prm);
+        }
+        let ctx = PlanContext {
+            belief: &self.belief,
+            map: &self.map,
+            obstacles: &self.obstacles,
+            frontiers: &self.frontiers,
+            bounds: self.bounds,
+        };
+        let prm = self
+            .prm
+            .as_mut()
+            .ok_or_else(|| PlannerError::Topo("no PRM".into()))?;
+        let d = decide(&ctx, prm, &self.params.nbv)?;
+        let mut path = d.path.clone();
+        if path.is_empty() {
+            path.push(d.goal.pose.xy());
+        }
+        self.pursuit.set_path(&path)?;
+        self.since_plan = 0;
+        Ok(self.decision.insert(d))
+    }
+
+    /// One cycle: fuse odometry and observations (or take the host pose), record triplet
+    /// views, replan when the goal is reached (or periodically), and return the pursuit
+    /// command with the ranked viewpoints. A planning failure does not fail the cycle: the
+    /// robot stops and [`NbvPlanner::last_failure`] says why.
+    pub fn cycle(&mut self, input: CycleInput<'_>) -> Result<CycleOutput, PlannerError> {
+        if !(input.dt.is_finite() && input.dt > 0.0) {
+            return Err(PlannerError::invalid("dt", "must be finite and > 0"));
+        }
+        if let Some(o) = input.odometry {
+            self.belief.predict(o)?;
+        }
+        if let Some((p, c)) = input.host_pose {
+            self.belief.set_host_pose(p, c)?;
+        }
+        self.belief.update(input.observations)?;
+        let seen: Vec<u32> = input
+            .observations
+            .iter()
+            .map(|o| o.id)
+            .filter(|id| self.belief.landmark(*id).is_some())
+            .collect();
+        if seen.len() >= 3 {
+            self.map.record_view(self.belief.pose().xy(), &seen);
+        }
+        self.since_plan += 1;
+        let need = self.decision.is_none()
+            || matches!(
+                self.pursuit.status(),
+                PursuitStatus::Arrived | PursuitStatus::Idle
+            )
+            || (self.params.replan_period > 0 && self.since_plan >= self.params.replan_period);
+        let mut replanned = false;
+        if need {
+            match self.replan() {
+                Ok(_) => {
+                    replanned = true;
+                    self.failed = None;
+                }
+                Err(e) => {
+                    self.failed = Some(e);
+                    self.pursuit.clear();
+                }
+            }
+        }
+        let clearance = ObstacleClearance(&self.obstacles, self.params.nbv.robot_radius);
+        let command = self
+            .pursuit
+            .step(self.belief.pose(), input.dt, &clearance)?;
+        Ok(CycleOutput {
+            command,
+            replanned,
+            goal: self.decision.as_ref().map(|d| d.goal.pose),
+            ranked: self
+                .decision
+                .as_ref()
+                .map(|d| d.ranked.clone())
+                .unwrap_or_default(),
+            pose: self.belief.pose(),
+        })
+    }
+}
