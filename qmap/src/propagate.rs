@@ -288,33 +288,34 @@ impl Potential {
                     }
                 }
             }
-            0 => {
-                for (i, o) in out.iter_mut().enumerate().take(n) {
-                    let mut acc = 0.0;
-                    for (j, &bj) in b.iter().enumerate().take(n) {
-                        let r = i * n + j;
+            0 | 1 if n == crate::edc::NUM_STATES => {
+                let w = if target == 0 { b } else { a };
+                rows_dot_fixed::<{ crate::edc::NUM_STATES }>(d, w, c, target == 0, out);
+            }
+            0 | 1 => {
+                // out[x] = c · (Σ_y w_y T_row(x, y)): accumulate the rows, one dot at the end
+                let mut acc_buf = [0.0f64; 64];
+                let mut acc_heap = Vec::new();
+                let acc: &mut [f64] = if n <= 64 {
+                    &mut acc_buf[..n]
+                } else {
+                    acc_heap.resize(n, 0.0);
+                    &mut acc_heap
+                };
+                let (w, stride_x, stride_y) = if target == 0 { (b, n, 1) } else { (a, 1, n) };
+                for (x, o) in out.iter_mut().enumerate().take(n) {
+                    acc.iter_mut().for_each(|v| *v = 0.0);
+                    for (y, &wy) in w.iter().enumerate().take(n) {
+                        let r = x * stride_x + y * stride_y;
                         let (lo, hi) = (sp[r].0 as usize, sp[r].1 as usize);
-                        if bj != 0.0 && lo < hi {
-                            acc += bj * dot(&d[r * n + lo..r * n + hi], &c[lo..hi]);
+                        if wy != 0.0 && lo < hi {
+                            axpy(&mut acc[lo..hi], wy, &d[r * n + lo..r * n + hi]);
                         }
                     }
-                    *o = acc;
+                    *o = dot(acc, c);
                 }
             }
-            _ => {
-                for (i, &ai) in a.iter().enumerate().take(n) {
-                    if ai == 0.0 {
-                        continue;
-                    }
-                    for (j, o) in out.iter_mut().enumerate().take(n) {
-                        let r = i * n + j;
-                        let (lo, hi) = (sp[r].0 as usize, sp[r].1 as usize);
-                        if lo < hi {
-                            *o += ai * dot(&d[r * n + lo..r * n + hi], &c[lo..hi]);
-                        }
-                    }
-                }
-            }
+            _ => {}
         }
     }
 
@@ -369,6 +370,44 @@ impl Potential {
             }
         }
         Ok(())
+    }
+}
+
+/// Fixed-size kernel of [`Potential::message`] for targets 0 and 1 of a ternary
+/// potential with `M` states: `out[x] = Σ_k c_k Σ_y w_y T[row(x, y)][k]`, with
+/// `row(x, y) = x·M + y` (`target0`) or `y·M + x`. Fully unrolled over `M`.
+fn rows_dot_fixed<const M: usize>(d: &[f64], w: &[f64], c: &[f64], target0: bool, out: &mut [f64]) {
+    let (Ok(c), Ok(w), Ok(out)) = (
+        <&[f64; M]>::try_from(c),
+        <&[f64; M]>::try_from(w),
+        <&mut [f64; M]>::try_from(out),
+    ) else {
+        return;
+    };
+    if d.len() < M * M * M {
+        return;
+    }
+    #[allow(clippy::needless_range_loop)]
+    for x in 0..M {
+        let mut acc = [0.0; M];
+        for y in 0..M {
+            let wy = w[y];
+            if wy == 0.0 {
+                continue;
+            }
+            let r = if target0 { x * M + y } else { y * M + x };
+            let Ok(row) = <&[f64; M]>::try_from(&d[r * M..r * M + M]) else {
+                return;
+            };
+            for k in 0..M {
+                acc[k] += wy * row[k];
+            }
+        }
+        let mut s = 0.0;
+        for k in 0..M {
+            s += acc[k] * c[k];
+        }
+        out[x] = s;
     }
 }
 
