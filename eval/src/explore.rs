@@ -137,6 +137,8 @@ pub struct ExploreParams {
     pub failed_goal_radius: f64,
     /// Random policy: samples drawn per decision.
     pub random_samples: usize,
+    /// NBV policy: stop when the best candidate's expected gain is below this.
+    pub nbv_min_gain: f64,
 }
 
 impl Default for ExploreParams {
@@ -167,6 +169,7 @@ impl Default for ExploreParams {
             frontier_min_cells: 4,
             failed_goal_radius: 0.6,
             random_samples: 40,
+            nbv_min_gain: 0.05,
         }
     }
 }

@@ -26,6 +26,7 @@
 //! assert_eq!(audit_collisions(&world, sim.trajectory()).len(), sim.collisions());
 //! ```
 
+pub mod bench;
 pub mod coverage;
 pub mod error;
 pub mod explore;

@@ -54,9 +54,9 @@ impl Default for QualMapParams {
             method: EstMethod::Fast,
             azimuth_noise_deg: 1.0,
             heading_noise_deg: 3.0,
-            max_views: 6,
-            min_baseline: 0.4,
-            min_views: 3,
+            max_views: 12,
+            min_baseline: 0.6,
+            min_views: 4,
             compose: true,
         }
     }
@@ -81,6 +81,7 @@ pub struct QualMap {
     landmarks: BTreeSet<u32>,
     graph: TripletGraph,
     failures: usize,
+    keyframes: Vec<([f64; 3], Vec<u32>)>,
 }
 
 impl QualMap {
@@ -99,6 +100,7 @@ impl QualMap {
             landmarks: BTreeSet::new(),
             graph: TripletGraph::new(GraphParams::default()),
             failures: 0,
+            keyframes: Vec::new(),
         })
     }
 
@@ -116,6 +118,8 @@ impl QualMap {
         azimuths: &BTreeMap<u32, f64>,
     ) -> Result<Vec<TripletId>, EvalError> {
         let up = |e: qmap::error::QmapError| EvalError::Upstream(e.to_string());
+        self.keyframes
+            .push((pose, azimuths.keys().copied().collect()));
         for &id in azimuths.keys() {
             if self.landmarks.insert(id) {
                 self.graph.add_landmark(id);
@@ -253,6 +257,11 @@ impl QualMap {
     /// Landmarks seen at least once, sorted.
     pub fn landmarks(&self) -> Vec<u32> {
         self.landmarks.iter().copied().collect()
+    }
+
+    /// Every keyframe so far: pose estimate and the landmark ids seen.
+    pub fn keyframes(&self) -> &[([f64; 3], Vec<u32>)] {
+        &self.keyframes
     }
 
     /// Views the estimator rejected as degenerate so far.

@@ -1,14 +1,275 @@
-//! `qexplore bench_explore` (being written; see INTERFACE.md).
+//! `qexplore bench explore`: the policies (nbv, frontier, random) over built-in worlds and
+//! seeds, in parallel. Prints one JSON document on stdout (every run, the per-policy and
+//! per-world means, the nbv/frontier ISC ratio at equal path length); writes
+//! `DIR/bench_explore.md` (the table), `DIR/bench_explore.svg` (mean ISC and map accuracy
+//! against path length per policy) and `DIR/bench_explore.json`; the table also goes to
+//! stderr.
 
-use super::{CliError, CliResult};
+use std::path::PathBuf;
+use std::time::Instant;
+
+use super::explore::{load_world, parse_policy, prepare_out_dir, write_outputs};
+use super::{CliError, CliResult, emit_json};
+use eval::bench::{BenchRun, isc_ratio_at_equal_length, mean_curves, median, run_bench};
+use eval::explore::{ExploreParams, PolicyKind};
+use eval::plot::bench_svg;
+use eval::world::World;
+use serde::Serialize;
 
 /// Arguments of this subcommand.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Comma-separated worlds (built-in names or files). Default: every built-in world.
+    #[arg(long, value_delimiter = ',')]
+    pub worlds: Option<Vec<String>>,
+    /// Number of seeds per world and policy (seeds 0..N).
+    #[arg(long, default_value_t = 3)]
+    pub seeds: u64,
+    /// Comma-separated policies. Default: nbv,frontier,random.
+    #[arg(long, value_delimiter = ',')]
+    pub policies: Option<Vec<String>>,
+    /// Budget of planning decisions per run.
+    #[arg(long)]
+    pub max_steps: Option<usize>,
+    /// Output directory of the table and the plot.
+    #[arg(long, default_value = "qexplore-out/bench")]
+    pub out: PathBuf,
+}
+
+#[derive(Serialize)]
+struct Group {
+    policy: String,
+    world: String,
+    runs: usize,
+    path_length: f64,
+    collisions: usize,
+    audited_collisions: usize,
+    landmarks_observed_fraction: f64,
+    triplets_observed: f64,
+    observed_accuracy: f64,
+    map_accuracy: f64,
+    mean_isc: f64,
+    planning_median_ms: f64,
+}
+
+#[derive(Serialize)]
+struct Ratio {
+    world: String,
+    seed: u64,
+    path_length: f64,
+    isc_nbv: f64,
+    isc_frontier: f64,
+    ratio: Option<f64>,
+}
+
+#[derive(Serialize)]
+struct Output {
+    seeds: u64,
+    worlds: Vec<String>,
+    policies: Vec<String>,
+    groups: Vec<Group>,
+    nbv_vs_frontier: Vec<Ratio>,
+    nbv_vs_frontier_median_ratio: Option<f64>,
+    planning_median_ms_all_nbv: Option<f64>,
+    runs: Vec<BenchRun>,
+    machine: String,
+    elapsed_ms: f64,
+}
+
+fn mean(v: impl Iterator<Item = f64>) -> f64 {
+    let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    if n == 0 { 0.0 } else { s / n as f64 }
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    format!(
+        "{cpu}, {} threads",
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    )
+}
 
 /// Run the subcommand.
-pub fn run(_args: Args) -> CliResult {
-    Err(CliError::Internal(anyhow::anyhow!(
-        "`bench_explore` is not available in this build yet"
-    )))
+pub fn run(args: Args) -> CliResult {
+    let worlds: Vec<World> = match &args.worlds {
+        None => World::builtin_names()
+            .iter()
+            .map(|n| load_world(Some(n)))
+            .collect::<Result<_, _>>()?,
+        Some(list) => list
+            .iter()
+            .map(|n| load_world(Some(n)))
+            .collect::<Result<_, _>>()?,
+    };
+    if worlds.is_empty() {
+        return Err(CliError::bad("--worlds: no world given"));
+    }
+    let policies: Vec<PolicyKind> = match &args.policies {
+        None => PolicyKind::ALL.to_vec(),
+        Some(list) => list
+            .iter()
+            .map(|p| parse_policy(p))
+            .collect::<Result<_, _>>()?,
+    };
+    if args.seeds == 0 {
+        return Err(CliError::bad("--seeds: must be at least 1"));
+    }
+    let mut params = ExploreParams::default();
+    if let Some(m) = args.max_steps {
+        if m == 0 {
+            return Err(CliError::bad("--max-steps: must be at least 1"));
+        }
+        params.max_steps = m;
+    }
+    prepare_out_dir(&args.out)?;
+    let seeds: Vec<u64> = (0..args.seeds).collect();
+    let started = Instant::now();
+    let runs = run_bench(&worlds, &policies, &seeds, &params)
+        .map_err(|e| CliError::Internal(anyhow::anyhow!("{e}")))?;
+
+    let mut groups = Vec::new();
+    for p in &policies {
+        for w in worlds
+            .iter()
+            .map(|w| w.name.clone())
+            .chain(["all".to_string()])
+        {
+            let g: Vec<&BenchRun> = runs
+                .iter()
+                .filter(|r| r.policy == p.name() && (w == "all" || r.world == w))
+                .collect();
+            if g.is_empty() {
+                continue;
+            }
+            groups.push(Group {
+                policy: p.name().into(),
+                world: w.clone(),
+                runs: g.len(),
+                path_length: mean(g.iter().map(|r| r.path_length)),
+                collisions: g.iter().map(|r| r.collisions).sum(),
+                audited_collisions: g.iter().map(|r| r.audited_collisions).sum(),
+                landmarks_observed_fraction: mean(
+                    g.iter()
+                        .map(|r| r.landmarks_observed as f64 / r.landmarks_total.max(1) as f64),
+                ),
+                triplets_observed: mean(g.iter().map(|r| r.triplets_observed as f64)),
+                observed_accuracy: mean(g.iter().map(|r| r.observed_accuracy)),
+                map_accuracy: mean(g.iter().map(|r| r.map_accuracy)),
+                mean_isc: mean(g.iter().map(|r| r.mean_isc)),
+                planning_median_ms: median(
+                    &g.iter().map(|r| r.planning_median_ms).collect::<Vec<_>>(),
+                )
+                .unwrap_or(0.0),
+            });
+        }
+    }
+    let mut ratios = Vec::new();
+    for n in runs.iter().filter(|r| r.policy == "nbv") {
+        if let Some(f) = runs
+            .iter()
+            .find(|r| r.policy == "frontier" && r.world == n.world && r.seed == n.seed)
+        {
+            let l = n.path_length.min(f.path_length);
+            ratios.push(Ratio {
+                world: n.world.clone(),
+                seed: n.seed,
+                path_length: l,
+                isc_nbv: n.isc_at(l),
+                isc_frontier: f.isc_at(l),
+                ratio: isc_ratio_at_equal_length(n, f),
+            });
+        }
+    }
+    let finite: Vec<f64> = ratios.iter().filter_map(|r| r.ratio).collect();
+    let nbv_planning: Vec<f64> = runs
+        .iter()
+        .filter(|r| r.policy == "nbv")
+        .map(|r| r.planning_median_ms)
+        .collect();
+
+    let mut table = String::new();
+    table.push_str(&format!(
+        "qexplore bench explore — {} world(s) × {} seed(s), machine: {}\n\n",
+        worlds.len(),
+        args.seeds,
+        machine()
+    ));
+    table.push_str("| policy | world | runs | path (m) | collisions (audited) | landmarks seen | observed triplets | observed acc. | map acc. | mean ISC | planning median (ms) |\n");
+    table.push_str("|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for g in &groups {
+        table.push_str(&format!(
+            "| {} | {} | {} | {:.1} | {} ({}) | {:.0}% | {:.0} | {:.3} | {:.3} | {:.3} | {:.1} |\n",
+            g.policy,
+            g.world,
+            g.runs,
+            g.path_length,
+            g.collisions,
+            g.audited_collisions,
+            100.0 * g.landmarks_observed_fraction,
+            g.triplets_observed,
+            g.observed_accuracy,
+            g.map_accuracy,
+            g.mean_isc,
+            g.planning_median_ms
+        ));
+    }
+    if !ratios.is_empty() {
+        table.push_str("\nnbv / frontier mean ISC at equal path length:\n\n| world | seed | length (m) | ISC nbv | ISC frontier | ratio |\n|---|---|---|---|---|---|\n");
+        for r in &ratios {
+            table.push_str(&format!(
+                "| {} | {} | {:.1} | {:.3} | {:.3} | {} |\n",
+                r.world,
+                r.seed,
+                r.path_length,
+                r.isc_nbv,
+                r.isc_frontier,
+                r.ratio.map_or("n/a".into(), |x| format!("{x:.2}"))
+            ));
+        }
+        table.push_str(&format!(
+            "\nmedian ratio: {}\n",
+            median(&finite).map_or("n/a".into(), |x| format!("{x:.2}"))
+        ));
+    }
+    let series = mean_curves(&runs, &policies, 60);
+    let svg = bench_svg(
+        &series,
+        &format!(
+            "mean over {} world(s) × {} seed(s)",
+            worlds.len(),
+            args.seeds
+        ),
+    )
+    .map_err(|e| CliError::Internal(e.into()))?;
+    let out = Output {
+        seeds: args.seeds,
+        worlds: worlds.iter().map(|w| w.name.clone()).collect(),
+        policies: policies.iter().map(|p| p.name().to_string()).collect(),
+        groups,
+        nbv_vs_frontier_median_ratio: median(&finite),
+        nbv_vs_frontier: ratios,
+        planning_median_ms_all_nbv: median(&nbv_planning),
+        runs,
+        machine: machine(),
+        elapsed_ms: started.elapsed().as_secs_f64() * 1000.0,
+    };
+    let json = serde_json::to_vec_pretty(&out).map_err(|e| CliError::Internal(e.into()))?;
+    write_outputs(
+        &args.out,
+        &[
+            ("bench_explore.md", table.clone().into_bytes()),
+            ("bench_explore.svg", svg.into_bytes()),
+            ("bench_explore.json", json),
+        ],
+    )?;
+    eprint!("{table}");
+    emit_json(&out)
 }
