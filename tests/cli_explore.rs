@@ -1,1 +1,275 @@
-//! CLI tests (being written).
+//! `qexplore explore` and `qexplore bench explore`: bad input exits 2 without partial
+//! files; a short run writes a valid run.json, map.svg and map.png.
+
+use crate::common::{json, run};
+
+fn files_in(dir: &std::path::Path) -> Vec<String> {
+    match std::fs::read_dir(dir) {
+        Ok(rd) => {
+            let mut v: Vec<String> = rd
+                .filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect();
+            v.sort();
+            v
+        }
+        Err(_) => Vec::new(),
+    }
+}
+
+fn assert_exit2(args: &[&str], needle: &str) {
+    let out = run(args, "");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    assert!(
+        err.contains(needle),
+        "{args:?}: expected `{needle}` in {err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn explore_bad_input_exits_2_and_writes_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let o = out.to_str().unwrap();
+    assert_exit2(
+        &["explore", "--world", "atlantis", "--out", o],
+        "unknown world",
+    );
+    let missing = tmp.path().join("missing.json");
+    assert_exit2(
+        &["explore", "--world", missing.to_str().unwrap(), "--out", o],
+        "unknown world",
+    );
+    // A directory given as a world file cannot be read.
+    assert_exit2(
+        &[
+            "explore",
+            "--world",
+            tmp.path().to_str().unwrap(),
+            "--out",
+            o,
+        ],
+        "cannot read",
+    );
+    let bad = tmp.path().join("bad.json");
+    std::fs::write(&bad, "{\"name\": \"x\", \"bounds\": [0, 0, 1").unwrap();
+    assert_exit2(
+        &["explore", "--world", bad.to_str().unwrap(), "--out", o],
+        "bad.json",
+    );
+    let inv = tmp.path().join("inv.json");
+    std::fs::write(
+        &inv,
+        r#"{"name": "x", "bounds": [0, 0, 10, 10], "landmarks": [],
+            "obstacles": [{"polygon": [[1, 1], [2, 2]]}], "start": {"x": 5, "y": 5, "theta": 0}}"#,
+    )
+    .unwrap();
+    assert_exit2(
+        &["explore", "--world", inv.to_str().unwrap(), "--out", o],
+        "obstacles[0].polygon",
+    );
+    assert_exit2(&["explore", "--max-steps", "0", "--out", o], "--max-steps");
+    assert_exit2(&["explore", "--policy", "greedy", "--out", o], "--policy");
+    // Nothing was created for any of these.
+    assert!(!out.exists(), "{:?}", files_in(&out));
+    // An --out below a regular file cannot be created.
+    let file = tmp.path().join("plain");
+    std::fs::write(&file, "x").unwrap();
+    let under = file.join("sub");
+    assert_exit2(&["explore", "--out", under.to_str().unwrap()], "--out");
+    assert_exit2(
+        &["explore", "--out", file.to_str().unwrap()],
+        "not a directory",
+    );
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "x");
+}
+
+#[test]
+fn short_explore_writes_consistent_outputs() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("run");
+    let o = out.to_str().unwrap();
+    let res = run(
+        &[
+            "explore",
+            "--world",
+            "field",
+            "--policy",
+            "frontier",
+            "--seed",
+            "2",
+            "--max-steps",
+            "2",
+            "--out",
+            o,
+        ],
+        "",
+    );
+    assert_eq!(
+        res.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&res.stderr)
+    );
+    let summary = json(&res);
+    assert_eq!(summary["policy"], "frontier");
+    assert_eq!(files_in(&out), vec!["map.png", "map.svg", "run.json"]);
+    let rec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    for k in [
+        "world",
+        "policy",
+        "seed",
+        "trajectory",
+        "dt",
+        "collisions",
+        "path_length",
+        "landmarks_observed",
+        "estimates",
+        "final",
+        "planning_ms",
+        "steps",
+    ] {
+        assert!(rec.get(k).is_some(), "run.json lacks `{k}`");
+    }
+    for k in [
+        "triplets_estimated",
+        "triplets_total",
+        "map_accuracy",
+        "mean_isc",
+        "mean_dmse",
+    ] {
+        assert!(rec["final"].get(k).is_some(), "final lacks `{k}`");
+    }
+    for k in ["median", "max"] {
+        assert!(rec["planning_ms"].get(k).is_some());
+    }
+    for s in rec["steps"].as_array().unwrap() {
+        for k in [
+            "t",
+            "path_length",
+            "landmarks_observed",
+            "triplets_estimated",
+            "mean_isc",
+            "map_accuracy",
+        ] {
+            assert!(s.get(k).is_some(), "step lacks `{k}`");
+        }
+    }
+    assert_eq!(rec["world"], "field");
+    assert_eq!(rec["seed"], 2);
+    assert_eq!(rec["final"]["triplets_total"], 220);
+    let traj = rec["trajectory"].as_array().unwrap();
+    assert_eq!(traj.len() as u64, rec["ticks"].as_u64().unwrap() + 1);
+    assert!(
+        std::fs::read_to_string(out.join("map.svg"))
+            .unwrap()
+            .starts_with("<svg")
+    );
+    assert_eq!(&std::fs::read(out.join("map.png")).unwrap()[1..4], b"PNG");
+    let stderr = String::from_utf8_lossy(&res.stderr);
+    assert!(
+        stderr.contains("mean ISC") && stderr.contains("stopped"),
+        "{stderr}"
+    );
+
+    // Same seed, same JSON apart from the *_ms fields.
+    let out2 = tmp.path().join("run2");
+    let res2 = run(
+        &[
+            "explore",
+            "--world",
+            "field",
+            "--policy",
+            "frontier",
+            "--seed",
+            "2",
+            "--max-steps",
+            "2",
+            "--out",
+            out2.to_str().unwrap(),
+        ],
+        "",
+    );
+    assert_eq!(res2.status.code(), Some(0));
+    let mut a: serde_json::Value = rec;
+    let mut b: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out2.join("run.json")).unwrap()).unwrap();
+    fn strip(v: &mut serde_json::Value) {
+        match v {
+            serde_json::Value::Object(m) => {
+                m.retain(|k, _| !k.ends_with("_ms"));
+                m.values_mut().for_each(strip);
+            }
+            serde_json::Value::Array(a) => a.iter_mut().for_each(strip),
+            _ => {}
+        }
+    }
+    strip(&mut a);
+    strip(&mut b);
+    assert_eq!(a, b);
+}
+
+#[test]
+fn bench_explore_bad_input_exits_2() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = tmp.path().join("b");
+    let o = o.to_str().unwrap();
+    assert_exit2(
+        &["bench", "explore", "--worlds", "arena,nowhere", "--out", o],
+        "unknown world",
+    );
+    assert_exit2(&["bench", "explore", "--seeds", "0", "--out", o], "--seeds");
+    assert_exit2(
+        &["bench", "explore", "--policies", "nbv,best", "--out", o],
+        "--policy",
+    );
+    assert_exit2(
+        &["bench", "explore", "--max-steps", "0", "--out", o],
+        "--max-steps",
+    );
+}
+
+#[test]
+fn bench_explore_small_run_writes_table_and_plot() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = tmp.path().join("b");
+    let res = run(
+        &[
+            "bench",
+            "explore",
+            "--worlds",
+            "field",
+            "--seeds",
+            "1",
+            "--policies",
+            "frontier,random",
+            "--max-steps",
+            "2",
+            "--out",
+            o.to_str().unwrap(),
+        ],
+        "",
+    );
+    assert_eq!(
+        res.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&res.stderr)
+    );
+    let v = json(&res);
+    assert_eq!(v["runs"].as_array().unwrap().len(), 2);
+    for r in v["runs"].as_array().unwrap() {
+        assert_eq!(r["collisions"], r["audited_collisions"]);
+    }
+    assert_eq!(
+        files_in(&o),
+        vec![
+            "bench_explore.json",
+            "bench_explore.md",
+            "bench_explore.svg"
+        ]
+    );
+}

@@ -1,5 +1,6 @@
 //! Integration tests of `eval` (one binary; one submodule per area).
 
+mod explore;
 mod record;
 mod sim;
 mod world;
