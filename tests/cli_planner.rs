@@ -79,3 +79,42 @@ fn bench_focused_rejects_zero_instances() {
     let out = run(&["bench", "focused", "--instances", "0"], "");
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn bench_nbv_on_a_world_reports_a_row() {
+    let args = [
+        "bench",
+        "nbv",
+        "--world",
+        "office",
+        "--repeats",
+        "1",
+        "--seed",
+        "3",
+    ];
+    let out = run(&args, "");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v = json(&out);
+    let rows = v["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 1);
+    let r = &rows[0];
+    assert!(r["landmarks"].as_u64().unwrap() > 0);
+    assert!(r["candidates"].as_u64().unwrap() > 0);
+    assert!(r["ms_per_decision"].as_f64().unwrap() >= 0.0);
+    let again = json(&run(&args, ""));
+    assert_eq!(
+        r["goal"], again["rows"][0]["goal"],
+        "same seed, same decision"
+    );
+}
+
+#[test]
+fn bench_nbv_rejects_missing_world() {
+    let out = run(&["bench", "nbv", "--world", "/no/such/world.json"], "");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--world"));
+}

@@ -369,7 +369,8 @@ pub struct RelaxationResult {
     pub weights: Vec<f64>,
     /// Certified upper bound on every selection's log det (see the module docs).
     pub bound: f64,
-    /// The solver's optimal objective (log det M(w*) up to its tolerance).
+    /// The solver's optimal objective (log det M(w*) up to its tolerance); when the solver
+    /// stalled (see `status`), log det at the returned weights.
     pub solver_value: f64,
     /// log det M(w) at the returned weights.
     pub value_at_weights: f64,
@@ -648,6 +649,9 @@ pub fn solve_relaxation(
         }
         check_finite("fixed", f)?;
     }
+    // Scale M by 1/c (c = mean prior diagonal) for conditioning: log det M = log det M' + d·ln c.
+    let scale = (problem.prior.trace() / d as f64).max(1e-300);
+    let inv_sqrt = 1.0 / scale.sqrt();
     let comps = components(problem, d);
     let mut comp_of = vec![0usize; d];
     let mut pos = vec![0usize; d];
@@ -665,7 +669,7 @@ pub fn solve_relaxation(
     }
     let mut designs: Vec<Design> = Vec::new();
     for (ci, c) in comps.iter().enumerate() {
-        let block = DMatrix::from_fn(c.len(), c.len(), |r, q| problem.prior[(c[r], c[q])]);
+        let block = DMatrix::from_fn(c.len(), c.len(), |r, q| problem.prior[(c[r], c[q])] / scale);
         let h0 = block
             .cholesky()
             .ok_or_else(|| PlannerError::NotPositiveDefinite("prior".into()))?
@@ -682,7 +686,7 @@ pub fn solve_relaxation(
         };
         let ci = comp_of[r0];
         let c = &comps[ci];
-        let h = DMatrix::from_fn(c.len(), a.ncols(), |r, q| a[(c[r], q)]);
+        let h = DMatrix::from_fn(c.len(), a.ncols(), |r, q| a[(c[r], q)] * inv_sqrt);
         designs.push(Design {
             comp: ci,
             h,
@@ -855,12 +859,24 @@ pub fn solve_relaxation(
     solver.solve();
     let sol = &solver.solution;
     let status = sol.status;
-    if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
-        return Err(PlannerError::Solver(format!("status {status:?}")));
+    let solved = matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved);
+    // Any weights certify a bound (concavity), so a solver that stalled still yields a valid
+    // (looser) bound; fall back to uniform weights if its iterate is unusable.
+    let mut weights: Vec<f64> = (0..m).map(|i| sol.x[i].clamp(0.0, 1.0)).collect();
+    if weights.iter().any(|w| !w.is_finite()) || !problem.log_det(&weights).is_finite() {
+        weights = vec![problem.k as f64 / m.max(1) as f64; m];
     }
-    let weights: Vec<f64> = (0..m).map(|i| sol.x[i].clamp(0.0, 1.0)).collect();
-    let solver_value = -sol.obj_val;
+    let solver_value = if solved {
+        -sol.obj_val + d as f64 * scale.ln()
+    } else {
+        f64::NAN
+    };
     let value_at_weights = problem.log_det(&weights);
+    let solver_value = if solver_value.is_nan() {
+        value_at_weights
+    } else {
+        solver_value
+    };
     let bound = certified_bound(problem, &weights)?;
     Ok(RelaxationResult {
         weights,

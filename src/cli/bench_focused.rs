@@ -46,6 +46,7 @@ struct Out {
     instances: Vec<Instance>,
     greedy_optimal_fraction: f64,
     greedy_never_above_bound: bool,
+    relaxations_not_fully_solved: usize,
     brute_never_above_bound: bool,
     gap_to_bound: [f64; 3],
     relaxation_50_ms: f64,
@@ -86,12 +87,14 @@ pub fn run(args: Args) -> CliResult {
         (2, 14, 6),
     ];
     let mut out = Vec::new();
+    let mut unsolved = 0usize;
     for i in 0..args.instances {
         let (l, m, k) = shapes[i % shapes.len()];
         let p = random_bearing_instance(&mut rng, l, m, k, 0.5, 1f64.to_radians());
         let g = greedy_select(&p).map_err(internal)?;
         let b = brute_force_select(&p, 200_000).map_err(internal)?;
         let r = relaxation_bound(&p, &settings).map_err(internal)?;
+        unsolved += usize::from(r.status != "Solved");
         out.push(Instance {
             m,
             k,
@@ -115,6 +118,7 @@ pub fn run(args: Args) -> CliResult {
         t_greedy.push(t0.elapsed().as_secs_f64() * 1e3);
         let t0 = Instant::now();
         let r = relaxation_bound(&p, &settings).map_err(internal)?;
+        unsolved += usize::from(r.status != "Solved");
         t_relax.push(t0.elapsed().as_secs_f64() * 1e3);
         iters = r.iterations;
         out.push(Instance {
@@ -169,6 +173,7 @@ pub fn run(args: Args) -> CliResult {
         instances: out,
         greedy_optimal_fraction: frac,
         greedy_never_above_bound: never_above,
+        relaxations_not_fully_solved: unsolved,
         brute_never_above_bound: brute_ok,
         gap_to_bound: gap,
         relaxation_50_ms: pct(&mut t_relax, 0.5),

@@ -1,14 +1,125 @@
-//! `qexplore bench_nbv` (being written; see INTERFACE.md).
+//! `qexplore bench nbv`: wall time of one next-best-view decision at several map sizes.
 
-use super::{CliError, CliResult};
+use super::{CliError, CliResult, emit_json};
+use planner::Pose2;
+use planner::nbv::{NbvParams, PlanContext, decide};
+use planner::scenario::{Scenario, random_scenario, scenario_from};
+use serde::Serialize;
+use std::path::PathBuf;
+use topo_graph::prm::Prm;
+use topo_graph::{DiscChecker, Point};
 
 /// Arguments of this subcommand.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// A world file (or built-in name): time decisions on its landmarks and obstacles
+    /// instead of the random maps.
+    #[arg(long)]
+    pub world: Option<PathBuf>,
+    /// Seed of the scenarios.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// JSON file with `NbvParams` overrides (any subset of fields).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
+    /// Decisions timed per row (the median is reported).
+    #[arg(long, default_value_t = 9)]
+    pub repeats: usize,
+}
+
+#[derive(Serialize)]
+struct Row {
+    landmarks: usize,
+    triplets: usize,
+    candidates: usize,
+    reachable: usize,
+    ms_per_decision: f64,
+    ms_max: f64,
+    goal: [f64; 2],
+    goal_score: f64,
+}
+
+#[derive(Serialize)]
+struct Out {
+    rows: Vec<Row>,
+    threads: usize,
+    seed: u64,
+}
+
+fn internal(e: impl std::fmt::Display) -> CliError {
+    CliError::Internal(anyhow::anyhow!("{e}"))
+}
+
+fn time_row(sc: &Scenario, repeats: usize, params: &NbvParams) -> Result<Row, CliError> {
+    let params = params.clone();
+    let checker = DiscChecker::new(&sc.obstacles, params.robot_radius).map_err(internal)?;
+    let b = sc.bounds;
+    let mut prm = Prm::build(
+        &checker,
+        Point::new(b[0], b[1]),
+        Point::new(b[2], b[3]),
+        params.prm.clone(),
+    )
+    .map_err(internal)?;
+    let ctx = PlanContext {
+        belief: &sc.belief,
+        map: &sc.map,
+        obstacles: &sc.obstacles,
+        frontiers: &sc.frontiers,
+        bounds: sc.bounds,
+    };
+    // Warm-up (validates the PRM edges once, as a running planner would have).
+    let first = decide(&ctx, &mut prm, &params).map_err(|e| CliError::NoSolution(e.to_string()))?;
+    let mut times = Vec::new();
+    for _ in 0..repeats.max(1) {
+        let d = decide(&ctx, &mut prm, &params).map_err(|e| CliError::NoSolution(e.to_string()))?;
+        times.push(d.elapsed_ms);
+    }
+    times.sort_by(f64::total_cmp);
+    Ok(Row {
+        landmarks: sc.landmarks.len(),
+        triplets: first.triplets,
+        candidates: first.candidates,
+        reachable: first.reachable,
+        ms_per_decision: times[times.len() / 2],
+        ms_max: *times.last().unwrap_or(&0.0),
+        goal: first.goal.pose.xy(),
+        goal_score: first.goal.score,
+    })
+}
 
 /// Run the subcommand.
-pub fn run(_args: Args) -> CliResult {
-    Err(CliError::Internal(anyhow::anyhow!(
-        "`bench_nbv` is not available in this build yet"
-    )))
+pub fn run(args: Args) -> CliResult {
+    let params: NbvParams = match &args.params {
+        Some(p) => super::parse_json(&super::read_file(p)?, &p.to_string_lossy())?,
+        None => NbvParams::default(),
+    };
+    let mut rows = Vec::new();
+    if let Some(path) = &args.world {
+        let name = path.to_string_lossy().to_string();
+        let w = eval::world::World::load(&name)
+            .map_err(|e| CliError::bad(format!("--world {name}: {e}")))?;
+        let polys: Vec<Vec<[f64; 2]>> = w.obstacles.iter().map(|o| o.polygon.clone()).collect();
+        let lms: Vec<(u32, [f64; 2])> = w.landmarks.iter().map(|l| (l.id, [l.x, l.y])).collect();
+        let b = w.bounds;
+        let sc = scenario_from(
+            b,
+            lms,
+            &polys,
+            Pose2::new(w.start.x, w.start.y, w.start.theta),
+            args.seed,
+        )
+        .map_err(|e| CliError::bad(format!("--world {name}: {e}")))?;
+        rows.push(time_row(&sc, args.repeats, &params)?);
+    } else {
+        for n in [5, 10, 20, 30] {
+            let sc = random_scenario(n, args.seed).map_err(internal)?;
+            rows.push(time_row(&sc, args.repeats, &params)?);
+        }
+    }
+    emit_json(&Out {
+        rows,
+        threads: rayon::current_num_threads(),
+        seed: args.seed,
+    })
 }
