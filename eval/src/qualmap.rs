@@ -46,6 +46,8 @@ pub struct QualMapParams {
     pub min_views: usize,
     /// Whether to compose unseen triplets.
     pub compose: bool,
+    /// Residual tolerance scale of the fast method (`qmap` `fast.sigma_scale`).
+    pub fast_sigma_scale: f64,
 }
 
 impl Default for QualMapParams {
@@ -58,6 +60,7 @@ impl Default for QualMapParams {
             min_baseline: 0.6,
             min_views: 4,
             compose: true,
+            fast_sigma_scale: 1.0,
         }
     }
 }
@@ -90,9 +93,14 @@ impl QualMap {
         if params.max_views < 1 || params.max_views > qmap::estimate::MAX_VIEWS {
             return Err(EvalError::param("qualmap.max_views", "must be in 1..=64"));
         }
+        let mut est_params = EstimatorParams::default();
+        est_params.fast.sigma_scale = params.fast_sigma_scale;
+        est_params
+            .validate()
+            .map_err(|e| EvalError::param("qualmap.fast_sigma_scale", e.to_string()))?;
         Ok(QualMap {
             params,
-            est_params: EstimatorParams::default(),
+            est_params,
             seed,
             tracks: BTreeMap::new(),
             observed: BTreeMap::new(),
