@@ -10,6 +10,17 @@
 //!   Gaussian azimuth noise) and a range scanner, all seeded (`ChaCha8Rng`).
 //! - [`geom`]: independent exact planar geometry used to validate worlds and to audit
 //!   trajectories for collisions.
+//! - [`explore`]: the closed loop — simulator → EKF belief (`planner::belief`) →
+//!   keyframe views into one incremental single-triplet estimator per canonical triplet
+//!   ([`qualmap`], `qmap::estimate`) and greedy composition to unseen triplets
+//!   (`qmap::graph`) → obstacle surfaces from scans ([`surfaces`]) and a coverage grid
+//!   ([`coverage`]) → a [`explore::Policy`] decision (`nbv` = `planner::nbv` in [`nbv`];
+//!   `frontier`; `random`) → PRM path (`topo_graph::prm`) → regulated pure pursuit
+//!   (`planner::pursuit`) guarded by a reactive scan check → simulator.
+//! - [`record`]: `run.json` and scoring on canonical triplets (a < b < c, AB:C) against
+//!   the truth `qmap::edc::classify` of the world's landmark centres; [`plot`]: the map
+//!   picture (SVG, text-free PNG) and the benchmark plot; [`mod@bench`]: policies × worlds ×
+//!   seeds in parallel.
 //!
 //! ```
 //! use eval::sim::{Command, Sim, SimParams, audit_collisions};
