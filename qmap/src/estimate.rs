@@ -29,6 +29,14 @@
 //!   on, the cells with the highest likelihood are subdivided (`refine_*`) and re-chained
 //!   from the first view, so narrow likelihood peaks are integrated accurately;
 //!   negligible cells are pruned (`prune_log_drop`, `max_hypotheses`).
+//! * **Prior.** With `area_prior` every hypothesis is weighted by the area Jacobian of
+//!   its poses (|∂P/∂(α, γ)| = r·sin α/sin²γ for the first camera, t·|∂t/∂γ| for a pose
+//!   reached along a ray), i.e. a uniform prior on camera positions rather than on the
+//!   measurements; this removes spurious solutions with a camera next to A or B.
+//! * **Fallbacks.** If fewer than `rebuild_below` hypotheses survive a view, all views are
+//!   replayed on an 8× finer grid; if the fast method still finds no chain (the ray at
+//!   the measured heading misses the next locus), the last heading is retried at
+//!   ψ ± k·σψ, k = 1, 2, 3, each weighted exp(−k²/2). Only then is the view rejected.
 //!
 //! # Methods
 //!
@@ -64,7 +72,11 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
 /// Grid refinement factor of the fallback replay when every hypothesis died.
-const REBUILD_FACTOR: usize = 16;
+const REBUILD_FACTOR: usize = 8;
+
+/// Cap on |∂t/∂γ|/(1 + t) in the area prior of a chained pose (near-tangent intersections
+/// would otherwise give unbounded, spiky importance weights).
+const JAC_CAP: f64 = 10.0;
 
 /// Maximum number of views one estimator accepts (branch labels are 64-bit).
 pub const MAX_VIEWS: usize = 64;
@@ -180,7 +192,7 @@ pub struct ChainParams {
     /// Cap on hypotheses kept (per noise draw); the least massive are dropped.
     pub max_hypotheses: usize,
     /// When fewer hypotheses than this survive a view (over all draws), every view is
-    /// replayed on a first-locus grid 16× finer (narrow windows of α that chain).
+    /// replayed on a first-locus grid 8× finer (narrow windows of α that chain).
     pub rebuild_below: usize,
 }
 
@@ -241,8 +253,16 @@ pub struct FastParams {
 impl Default for FastParams {
     fn default() -> Self {
         FastParams {
-            sigma_scale: 1.0,
-            chain: ChainParams::default(),
+            sigma_scale: 0.4,
+            chain: ChainParams {
+                first_samples: 64,
+                refine_top: 4,
+                refine_factor: 8,
+                refine_levels: 2,
+                prune_log_drop: 16.0,
+                max_hypotheses: 512,
+                rebuild_below: 4,
+            },
         }
     }
 }
@@ -299,9 +319,10 @@ pub struct GeometryParams {
     /// |γ| is clamped to [`min_gamma`, π − `min_gamma`] (radians) so a camera on the line
     /// AB still has a (very flat) locus.
     pub min_gamma: f64,
-    /// Weight hypotheses by a uniform prior on camera positions and on C (the area
-    /// Jacobians of the chain and the Laplace volume of C's triangulation); otherwise the
-    /// implicit prior is uniform in the first camera's heading and in the measurements.
+    /// Weight hypotheses by a uniform prior on camera positions (the area Jacobians
+    /// |∂P/∂(α, γ)| of the first pose and |∂P/∂(ψ, γ)| of every chained pose); otherwise
+    /// the implicit prior is uniform in the first camera's heading and in the
+    /// measurements. Suppresses spurious solutions with cameras next to A or B.
     pub area_prior: bool,
 }
 
@@ -499,7 +520,7 @@ fn next_poses(prev: &Pose, psi: f64, m: &Meas, min_gamma: f64, out: &mut [Pose; 
         let dt = e0 - t * e1 + t * t;
         let f_g = -sg * cr - cg * dt;
         let f_t = -cg * c1 - sg * (2.0 * t - e1);
-        let dtdg = (f_g / f_t).abs().min(1e6 * (1.0 + t));
+        let dtdg = (f_g / f_t).abs().min(JAC_CAP * (1.0 + t));
         let lj = (t * dtdg).max(1e-300).ln();
         if p[0].is_finite() && p[1].is_finite() && th.is_finite() && lj.is_finite() {
             out[n] = Pose { p, th, lj };
@@ -663,13 +684,14 @@ fn fit_c(poses: &[Pose], meas: &[Meas], geo: &Geo, inv2s2: f64) -> CFit {
     let l11 = inv[0].max(0.0).sqrt();
     let l21 = if l11 > 0.0 { inv[1] / l11 } else { 0.0 };
     let l22 = (inv[2] - l21 * l21).max(0.0).sqrt();
-    // With a uniform prior on C, ∫ exp(−SSR/2σ²) dC ≈ exp(−SSR*/2σ²)·2πσ²/√det M.
-    let vol = if geo.area_prior { -0.5 * det.ln() } else { 0.0 };
+    // No Laplace volume factor (√det M⁻¹) for C: with an unbounded uniform prior it
+    // favours far-away solutions, and measured on the bench it lowers accuracy; C's
+    // prior is uniform in its bearings.
     CFit {
         c,
         chol: [l11, l21, l22],
         ray: false,
-        logl: -ray_ssr(c, poses, meas) * inv2s2 + vol,
+        logl: -ray_ssr(c, poses, meas) * inv2s2,
     }
 }
 
@@ -731,6 +753,8 @@ struct Draw {
     hyps: Vec<Hyp>,
     /// Poses of every hypothesis, `hyps.len() × meas.len()`, row-major.
     poses: Vec<Pose>,
+    /// Log weight of the draw itself (heading-tolerance fallback of the fast method).
+    lw: f64,
 }
 
 impl Draw {
@@ -740,7 +764,7 @@ impl Draw {
     }
 
     fn log_mass(&self, h: &Hyp, min_gamma: f64) -> f64 {
-        h.lpost() + (h.width * self.alpha_len(min_gamma)).ln()
+        self.lw + h.lpost() + (h.width * self.alpha_len(min_gamma)).ln()
     }
 }
 
@@ -1137,7 +1161,8 @@ impl TripletEstimator {
                 Draw {
                     meas: Vec::new(),
                     hyps: Vec::new(),
-                    poses: Vec::new()
+                    poses: Vec::new(),
+                    lw: 0.0,
                 };
                 ndraws
             ]
@@ -1188,6 +1213,7 @@ impl TripletEstimator {
                     meas: Vec::new(),
                     hyps: Vec::new(),
                     poses: Vec::new(),
+                    lw: d.lw,
                 };
                 for m in meas {
                     let offset = if perturb { rng.random::<f64>() } else { 0.5 };
@@ -1198,6 +1224,39 @@ impl TripletEstimator {
                     }
                 }
                 total += d.hyps.len();
+            }
+        }
+        if total == 0
+            && !perturb
+            && let Some(h) = prev_heading
+        {
+            // Heading tolerance test of the fast method: the ray at the measured heading
+            // meets no locus; retry the last move at ψ ± k·σψ (k = 1, 2, 3), each retry
+            // weighted by its Gaussian prior exp(−k²/2).
+            let m = Meas {
+                a: v.a,
+                b: v.b,
+                c: v.c,
+                psi: f64::NAN,
+            };
+            let mut retry = Vec::new();
+            for k in [-1.0, 1.0, -2.0, 2.0, -3.0, 3.0] {
+                for base in &self.draws {
+                    let mut d = base.clone();
+                    let n0 = d.meas.len();
+                    d.meas[n0 - 1].psi = h + k * sh;
+                    d.lw += -0.5 * k * k;
+                    if !d.hyps.is_empty() {
+                        extend_draw(&mut d, m, &cfg, &geo, 0.5);
+                    }
+                    total += d.hyps.len();
+                    if !d.hyps.is_empty() {
+                        retry.push(d);
+                    }
+                }
+            }
+            if total > 0 {
+                draws = retry;
             }
         }
         if total == 0 {
