@@ -453,7 +453,7 @@ pub struct GainContext<'a> {
     n: usize,
     /// outer[i][s]: landmark i's position in outer sample s.
     outer: Vec<Vec<[f64; 2]>>,
-    /// Present ISC level per triplet (host ISC where known, else 0), dense n³.
+    /// Present ISC level per triplet (host ISC, else the surrogate's for recorded ones), n³.
     levels: Vec<f64>,
     /// Composition level of unseen triplets now, dense n³.
     composed: Vec<f64>,
@@ -501,24 +501,6 @@ impl<'a> GainContext<'a> {
                     .collect()
             })
             .collect();
-        let mut levels = vec![0.0; n * n * n];
-        for (k, r) in &map.records {
-            if let (Some(&i), Some(&j), Some(&l)) =
-                (index.get(&k[0]), index.get(&k[1]), index.get(&k[2]))
-            {
-                levels[tri(n, i, j, l)] = r.isc.unwrap_or(0.0);
-            }
-        }
-        let mut composed = vec![0.0; n * n * n];
-        let level_map: BTreeMap<TripletKey, f64> = map
-            .records
-            .iter()
-            .filter(|(k, r)| r.isc.is_some() && k.iter().all(|id| index.contains_key(id)))
-            .map(|(k, r)| (*k, r.isc.unwrap_or(0.0)))
-            .collect();
-        for (k, v) in composition_levels(&ids, &level_map, params.alpha) {
-            composed[tri(n, index[&k[0]], index[&k[1]], index[&k[2]])] = v;
-        }
         let mut keys: Vec<TripletKey> = Vec::new();
         let reach = 2.0 * max_range;
         for i in 0..n {
@@ -536,16 +518,15 @@ impl<'a> GainContext<'a> {
                 }
             }
         }
-        let known: Vec<usize> = (0..levels.len()).filter(|&t| levels[t] > 0.0).collect();
         let mut ctx = GainContext {
-            known,
+            known: Vec::new(),
             params,
             bank,
             index,
             n,
             outer,
-            levels,
-            composed,
+            levels: Vec::new(),
+            composed: Vec::new(),
             pre: Vec::new(),
             rec: Vec::new(),
             saturation: 0.98,
@@ -574,6 +555,33 @@ impl<'a> GainContext<'a> {
             dense[t] = v;
         }
         ctx.pre = dense;
+        let index_of = |id: u32| ctx.index.get(&id).copied();
+        // Present levels: the host's ISC where given, else the surrogate's present ISC of a
+        // recorded triplet (so composition works without a host qualitative map).
+        let mut levels = vec![0.0; n * n * n];
+        let mut level_map: BTreeMap<TripletKey, f64> = BTreeMap::new();
+        for (k, r) in &map.records {
+            if let (Some(i), Some(j), Some(l)) = (index_of(k[0]), index_of(k[1]), index_of(k[2])) {
+                let t = tri(n, i, j, l);
+                let v = match r.isc {
+                    Some(v) => v,
+                    None if r.views.is_empty() => 0.0,
+                    None if ctx.pre[t].is_finite() => ctx.pre[t],
+                    None => ctx.surrogate_idx([i, j, l], None),
+                };
+                levels[t] = v;
+                if v > 0.0 {
+                    level_map.insert(*k, v);
+                }
+            }
+        }
+        let mut composed = vec![0.0; n * n * n];
+        for (k, v) in composition_levels(&ids, &level_map, params.alpha) {
+            composed[tri(n, ctx.index[&k[0]], ctx.index[&k[1]], ctx.index[&k[2]])] = v;
+        }
+        ctx.known = (0..levels.len()).filter(|&t| levels[t] > 0.0).collect();
+        ctx.levels = levels;
+        ctx.composed = composed;
         ctx
     }
 

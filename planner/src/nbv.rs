@@ -347,6 +347,9 @@ pub struct PlannerParams {
     pub replan_period: usize,
     /// Minimum spacing of recorded triplet views (m).
     pub min_view_spacing: f64,
+    /// Exploration is complete when the best candidate's information gain is below this;
+    /// the robot then stops until the map changes (new landmark, obstacles or frontiers).
+    pub min_info_gain: f64,
 }
 
 impl Default for PlannerParams {
@@ -357,6 +360,7 @@ impl Default for PlannerParams {
             pursuit: PursuitParams::default(),
             replan_period: 0,
             min_view_spacing: 0.3,
+            min_info_gain: 1e-3,
         }
     }
 }
@@ -387,6 +391,8 @@ pub struct CycleOutput {
     pub ranked: Vec<ScoredCandidate>,
     /// Pose estimate after this cycle.
     pub pose: Pose2,
+    /// True once no candidate offers information (see `PlannerParams::min_info_gain`).
+    pub done: bool,
 }
 
 /// The embeddable next-best-view planner. See the module documentation.
@@ -402,6 +408,7 @@ pub struct NbvPlanner {
     decision: Option<Decision>,
     since_plan: usize,
     failed: Option<PlannerError>,
+    done: bool,
 }
 
 struct ObstacleClearance<'a>(&'a ObstacleSet, f64);
@@ -452,6 +459,7 @@ impl NbvPlanner {
             decision: None,
             since_plan: 0,
             failed: None,
+            done: false,
         })
     }
 
@@ -464,6 +472,7 @@ impl NbvPlanner {
             .map_err(|e| PlannerError::Topo(e.to_string()))?;
         self.obstacles = obstacles;
         self.prm = None;
+        self.done = false;
         Ok(())
     }
 
@@ -476,6 +485,7 @@ impl NbvPlanner {
             )?;
         }
         self.frontiers = frontiers;
+        self.done = false;
         Ok(())
     }
 
@@ -502,6 +512,11 @@ impl NbvPlanner {
     /// The last planning failure (e.g. no reachable candidate), cleared by a success.
     pub fn last_failure(&self) -> Option<&PlannerError> {
         self.failed.as_ref()
+    }
+
+    /// Whether exploration is complete (no candidate offers information).
+    pub fn is_done(&self) -> bool {
+        self.done
     }
 
     /// The known obstacles.
@@ -559,7 +574,10 @@ impl NbvPlanner {
         if let Some((p, c)) = input.host_pose {
             self.belief.set_host_pose(p, c)?;
         }
-        self.belief.update(input.observations)?;
+        let rep = self.belief.update(input.observations)?;
+        if !rep.initialised.is_empty() {
+            self.done = false;
+        }
         let seen: Vec<u32> = input
             .observations
             .iter()
@@ -570,18 +588,24 @@ impl NbvPlanner {
             self.map.record_view(self.belief.pose().xy(), &seen);
         }
         self.since_plan += 1;
-        let need = self.decision.is_none()
-            || matches!(
-                self.pursuit.status(),
-                PursuitStatus::Arrived | PursuitStatus::Idle
-            )
-            || (self.params.replan_period > 0 && self.since_plan >= self.params.replan_period);
+        let need = !self.done
+            && (self.decision.is_none()
+                || matches!(
+                    self.pursuit.status(),
+                    PursuitStatus::Arrived | PursuitStatus::Idle
+                )
+                || (self.params.replan_period > 0 && self.since_plan >= self.params.replan_period));
         let mut replanned = false;
         if need {
             match self.replan() {
-                Ok(_) => {
+                Ok(d) => {
                     replanned = true;
+                    let info = d.goal.gain.total();
                     self.failed = None;
+                    if info < self.params.min_info_gain {
+                        self.done = true;
+                        self.pursuit.clear();
+                    }
                 }
                 Err(e) => {
                     self.failed = Some(e);
@@ -603,6 +627,7 @@ impl NbvPlanner {
                 .map(|d| d.ranked.clone())
                 .unwrap_or_default(),
             pose: self.belief.pose(),
+            done: self.done,
         })
     }
 }

@@ -1,0 +1,123 @@
+//! The embeddable planner in a closed loop with a hand-written robot (no simulator crate).
+
+use nalgebra::Matrix3;
+use planner::Pose2;
+use planner::belief::{Observation, Odometry};
+use planner::geom::wrap_angle;
+use planner::nbv::{CycleInput, NbvPlanner, PlannerParams};
+use planner::pursuit::unicycle_step;
+
+fn sense(truth: Pose2, landmarks: &[(u32, [f64; 2])]) -> Vec<Observation> {
+    landmarks
+        .iter()
+        .filter_map(|&(id, l)| {
+            let (dx, dy) = (l[0] - truth.x, l[1] - truth.y);
+            let r = dx.hypot(dy);
+            (r <= 6.0).then(|| Observation {
+                id,
+                bearing: wrap_angle(dy.atan2(dx) - truth.theta),
+                range: Some(r),
+            })
+        })
+        .collect()
+}
+
+#[test]
+fn closed_loop_plans_drives_and_records_views() {
+    let landmarks = [
+        (1, [2.0, 2.0]),
+        (2, [6.0, 2.0]),
+        (3, [6.0, 6.0]),
+        (4, [2.0, 6.0]),
+        (5, [9.0, 4.0]),
+    ];
+    let start = Pose2::new(1.0, 4.0, 0.0);
+    let mut p = NbvPlanner::new(
+        start,
+        Matrix3::identity() * 1e-4,
+        [0.0, 0.0, 10.0, 8.0],
+        PlannerParams::default(),
+    )
+    .unwrap();
+    let mut truth = start;
+    let mut odo = None;
+    let mut replans = 0;
+    let mut moved = 0.0;
+    for _ in 0..400 {
+        let obs = sense(truth, &landmarks);
+        let out = p
+            .cycle(CycleInput {
+                odometry: odo,
+                observations: &obs,
+                host_pose: None,
+                dt: 0.1,
+            })
+            .unwrap();
+        assert!(out.command.v.is_finite() && out.command.omega.is_finite());
+        replans += usize::from(out.replanned);
+        if out.replanned {
+            assert!(!out.ranked.is_empty());
+            let d = p.decision().unwrap();
+            assert!(
+                d.ranked
+                    .windows(2)
+                    .all(|w| w[0].score >= w[1].score - 1e-12)
+                    || d.ranked[0].collision.is_some()
+            );
+        }
+        if out.done {
+            break;
+        }
+        let next = unicycle_step(truth, out.command.v, out.command.omega, 0.1);
+        let ds = (next.x - truth.x).hypot(next.y - truth.y);
+        moved += ds;
+        odo = Some(Odometry {
+            ds,
+            dtheta: wrap_angle(next.theta - truth.theta),
+        });
+        truth = next;
+    }
+    assert!(replans >= 2, "replans {replans}");
+    assert!(moved > 1.0, "moved {moved}");
+    assert_eq!(p.belief().landmark_count(), 5);
+    assert!(p.triplets().records.values().any(|r| r.views.len() >= 2));
+    let e = p.belief().pose();
+    assert!((e.x - truth.x).hypot(e.y - truth.y) < 0.2);
+}
+
+#[test]
+fn host_pose_and_bad_input() {
+    let mut p = NbvPlanner::new(
+        Pose2::default(),
+        Matrix3::identity() * 1e-4,
+        [-5.0, -5.0, 5.0, 5.0],
+        PlannerParams::default(),
+    )
+    .unwrap();
+    let out = p
+        .cycle(CycleInput {
+            odometry: None,
+            observations: &[],
+            host_pose: Some((Pose2::new(1.0, 1.0, 0.3), Matrix3::identity() * 0.01)),
+            dt: 0.1,
+        })
+        .unwrap();
+    assert_eq!(out.pose, Pose2::new(1.0, 1.0, 0.3));
+    assert!(
+        p.cycle(CycleInput {
+            dt: 0.0,
+            ..CycleInput::default()
+        })
+        .is_err()
+    );
+    assert!(p.set_triplet_isc([1, 2, 2], 0.5).is_err());
+    assert!(
+        NbvPlanner::new(
+            Pose2::default(),
+            Matrix3::identity(),
+            [1.0, 0.0, 0.0, 1.0],
+            PlannerParams::default()
+        )
+        .is_err()
+    );
+}
