@@ -1,5 +1,6 @@
 //! Integration tests of `planner` (one binary; one submodule per area).
 
 mod belief;
+mod gain_vs_estimator;
 mod nbv;
 mod traits;
