@@ -1,8 +1,226 @@
-//! Criterion benchmarks of `topo-graph` (one bench binary; one module per area).
+//! Criterion benchmarks of `topo-graph`: exact collision queries, `plan` (roadmap build +
+//! query, as `qexplore plan` runs it) on the built-in worlds (read from the same JSON files
+//! `eval` embeds) and on synthetic cluttered worlds, many-goal cost maps, the visibility
+//! graph, and TFG scan integration.
 #![allow(missing_docs)]
+
+use std::hint::black_box;
+
 use criterion::{Criterion, criterion_group, criterion_main};
+use rand::rngs::ChaCha8Rng;
+use rand::{RngExt, SeedableRng};
+use topo_graph::collision::{DiscChecker, ObstacleSet, Point, ValidityChecker, Vector};
+use topo_graph::prm::{Prm, PrmParams};
+use topo_graph::tfg::{Tfg, TfgParams};
+use topo_graph::visibility::{VisibilityGraph, VisibilityParams};
 
-fn placeholder(_c: &mut Criterion) {}
+struct World {
+    name: String,
+    obstacles: ObstacleSet,
+    radius: f64,
+    bounds: [f64; 4],
+}
 
-criterion_group!(benches, placeholder);
+fn parse_world(text: &str) -> World {
+    let v: serde_json::Value = serde_json::from_str(text).expect("world json");
+    let f = |x: &serde_json::Value| x.as_f64().expect("number");
+    let b: Vec<f64> = v["bounds"].as_array().unwrap().iter().map(f).collect();
+    let mut o = ObstacleSet::new();
+    o.set_bounds(b[0], b[1], b[2], b[3]).unwrap();
+    for ob in v["obstacles"].as_array().unwrap() {
+        let pts: Vec<Point> = ob["polygon"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| Point::new(f(&p[0]), f(&p[1])))
+            .collect();
+        o.add_polygon(&pts).unwrap();
+    }
+    for l in v["landmarks"].as_array().unwrap() {
+        o.add_circle(Point::new(f(&l["x"]), f(&l["y"])), f(&l["radius"]))
+            .unwrap();
+    }
+    World {
+        name: v["name"].as_str().unwrap_or("?").to_string(),
+        obstacles: o,
+        radius: v["robot"]["radius"].as_f64().unwrap_or(0.2),
+        bounds: [b[0], b[1], b[2], b[3]],
+    }
+}
+
+fn builtin() -> Vec<World> {
+    [
+        include_str!("../../eval/worlds/arena.json"),
+        include_str!("../../eval/worlds/office.json"),
+        include_str!("../../eval/worlds/field.json"),
+    ]
+    .iter()
+    .map(|t| parse_world(t))
+    .collect()
+}
+
+/// `n` random axis-aligned boxes and circles in a 20 x 20 m square.
+fn synthetic(n: usize, seed: u64) -> World {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut o = ObstacleSet::new();
+    o.set_bounds(0.0, 0.0, 20.0, 20.0).unwrap();
+    for i in 0..n {
+        let (x, y) = (rng.random_range(0.5..19.0), rng.random_range(0.5..19.0));
+        if i % 3 == 0 {
+            o.add_circle(Point::new(x, y), rng.random_range(0.1..0.4))
+                .unwrap();
+        } else {
+            let (w, h) = (rng.random_range(0.2..1.2), rng.random_range(0.2..1.2));
+            o.add_polygon(&[
+                Point::new(x, y),
+                Point::new(x + w, y),
+                Point::new(x + w, y + h),
+                Point::new(x, y + h),
+            ])
+            .unwrap();
+        }
+    }
+    World {
+        name: format!("synthetic{n}"),
+        obstacles: o,
+        radius: 0.2,
+        bounds: [0.0, 0.0, 20.0, 20.0],
+    }
+}
+
+fn free_pairs(w: &World, n: usize, seed: u64) -> Vec<(Point, Point)> {
+    let c = DiscChecker::new(&w.obstacles, w.radius).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let b = w.bounds;
+    let mut draw = || loop {
+        let p = Point::new(rng.random_range(b[0]..b[2]), rng.random_range(b[1]..b[3]));
+        if c.is_valid(p) {
+            return p;
+        }
+    };
+    (0..n).map(|_| (draw(), draw())).collect()
+}
+
+fn bench_plan(c: &mut Criterion) {
+    let mut worlds = builtin();
+    worlds.push(synthetic(60, 1));
+    worlds.push(synthetic(250, 2));
+    let mut g = c.benchmark_group("plan");
+    for w in &worlds {
+        let checker = DiscChecker::new(&w.obstacles, w.radius).unwrap();
+        let vg =
+            VisibilityGraph::build(&w.obstacles, w.radius, &VisibilityParams::default()).unwrap();
+        // only connected pairs (the sealed case is a different measurement)
+        let pairs: Vec<_> = free_pairs(w, 200, 3)
+            .into_iter()
+            .filter(|(s, t)| vg.shortest_path(*s, *t).is_ok())
+            .take(50)
+            .collect();
+        let b = w.bounds;
+        let mut k = 0usize;
+        g.bench_function(format!("{}/build+query", w.name), |bch| {
+            bch.iter(|| {
+                let (s, t) = pairs[k % pairs.len()];
+                k += 1;
+                let mut prm = Prm::build(
+                    &checker,
+                    Point::new(b[0], b[1]),
+                    Point::new(b[2], b[3]),
+                    PrmParams {
+                        seed: k as u64,
+                        ..PrmParams::default()
+                    },
+                )
+                .unwrap();
+                black_box(prm.plan(&checker, s, t).unwrap().length)
+            })
+        });
+        let mut prm = Prm::build(
+            &checker,
+            Point::new(b[0], b[1]),
+            Point::new(b[2], b[3]),
+            PrmParams::default(),
+        )
+        .unwrap();
+        let mut k = 0usize;
+        g.bench_function(format!("{}/query-persistent", w.name), |bch| {
+            bch.iter(|| {
+                let (s, t) = pairs[k % pairs.len()];
+                k += 1;
+                black_box(prm.plan(&checker, s, t).unwrap().length)
+            })
+        });
+        let goals: Vec<Point> = pairs.iter().map(|p| p.1).collect();
+        g.bench_function(format!("{}/cost_to_go-50-goals", w.name), |bch| {
+            bch.iter(|| black_box(prm.cost_to_go(&checker, pairs[0].0, &goals).unwrap()))
+        });
+        let mut k = 0usize;
+        g.bench_function(format!("{}/visibility-query", w.name), |bch| {
+            bch.iter(|| {
+                let (s, t) = pairs[k % pairs.len()];
+                k += 1;
+                black_box(vg.shortest_path(s, t).unwrap().length)
+            })
+        });
+    }
+    g.finish();
+}
+
+fn bench_collision(c: &mut Criterion) {
+    let mut g = c.benchmark_group("collision");
+    for w in [builtin().remove(1), synthetic(250, 2)] {
+        let segs = free_pairs(&w, 1000, 9);
+        g.bench_function(format!("{}/segment_clear-1000", w.name), |b| {
+            b.iter(|| {
+                segs.iter()
+                    .filter(|(a, q)| w.obstacles.segment_clear(*a, *q, w.radius))
+                    .count()
+            })
+        });
+        g.bench_function(format!("{}/ray_cast-1000", w.name), |b| {
+            b.iter(|| {
+                segs.iter()
+                    .filter_map(|(a, q)| {
+                        w.obstacles
+                            .ray_cast(*a, (q - a) + Vector::new(1e-9, 0.0), 6.0)
+                    })
+                    .count()
+            })
+        });
+    }
+    g.finish();
+}
+
+fn bench_tfg(c: &mut Criterion) {
+    let w = builtin().remove(1);
+    let n = 180;
+    let scans: Vec<(Point, Vec<f64>, Vec<Option<f64>>)> = free_pairs(&w, 20, 4)
+        .into_iter()
+        .map(|(p, _)| {
+            let angles: Vec<f64> = (0..n)
+                .map(|i| std::f64::consts::TAU * i as f64 / n as f64)
+                .collect();
+            let ranges = angles
+                .iter()
+                .map(|a| {
+                    w.obstacles
+                        .ray_cast(p, Vector::new(a.cos(), a.sin()), 6.0)
+                        .map(|h| h.distance)
+                })
+                .collect();
+            (p, angles, ranges)
+        })
+        .collect();
+    c.bench_function("tfg/office-20-scans", |b| {
+        b.iter(|| {
+            let mut t = Tfg::new(TfgParams::default()).unwrap();
+            for (p, a, r) in &scans {
+                t.integrate_scan(*p, 0.0, a, r, 6.0).unwrap();
+            }
+            black_box(t.to_obstacles().unwrap().len())
+        })
+    });
+}
+
+criterion_group!(benches, bench_collision, bench_plan, bench_tfg);
 criterion_main!(benches);

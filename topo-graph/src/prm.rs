@@ -86,7 +86,8 @@ pub struct PrmParams {
     /// Standard deviation (metres) of the bridge test's second configuration.
     pub bridge_sigma: f64,
     /// When a query finds no path, grow the roadmap by `samples` more nodes and retry, at
-    /// most this many times, before reporting [`TopoError::NoPath`].
+    /// most this many times, before reporting [`TopoError::NoPath`]. The roadmap never
+    /// grows past `samples · (growth_rounds + 1)` nodes this way.
     pub growth_rounds: usize,
 }
 
@@ -630,9 +631,16 @@ impl Prm {
         goal: Point,
     ) -> Result<Path, TopoError> {
         let mut rounds = 0;
+        // total roadmap size is capped, so repeated failing queries cannot grow it forever
+        let cap = self
+            .params
+            .samples
+            .saturating_mul(self.params.growth_rounds + 1);
         let raw = loop {
             match self.plan_raw(checker, start, goal) {
-                Err(TopoError::NoPath { .. }) if rounds < self.params.growth_rounds => {
+                Err(TopoError::NoPath { .. })
+                    if rounds < self.params.growth_rounds && self.node_count() < cap =>
+                {
                     rounds += 1;
                     let n = self.params.samples.max(1);
                     if self.grow(checker, n) == 0 {
