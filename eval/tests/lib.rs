@@ -3,4 +3,5 @@
 mod explore;
 mod record;
 mod sim;
+mod tfg_office;
 mod world;
