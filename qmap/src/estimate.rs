@@ -1535,20 +1535,18 @@ mod tests {
         let views = simulate_views(a, b, c, &poses, Noise::from_deg(0.0, 0.0), &mut rng).unwrap();
         let f = Frame::new(a, b).unwrap();
         let truth: Vec<[f64; 2]> = poses.iter().map(|p| f.to_frame([p[0], p[1]])).collect();
-        let p0 = first_pose(
-            &Meas {
-                a: views[0].a,
-                b: views[0].b,
-                c: views[0].c,
-                psi: f64::NAN,
-            },
-            0.5,
-            1e-6,
-        )
-        .unwrap();
-        // the true first pose lies on the locus: same γ
-        let d = |p: [f64; 2]| (p[0] * p[0] + (p[1] - 0.5).powi(2)).sqrt();
-        let _ = (p0, d(truth[0]));
+        // the true first pose lies on the locus of the first view
+        let m0 = Meas {
+            a: views[0].a,
+            b: views[0].b,
+            c: views[0].c,
+            psi: views[0].heading.unwrap(),
+        };
+        let best = (0..20000)
+            .filter_map(|k| first_pose(&m0, (k as f64 + 0.5) / 20000.0, 1e-6))
+            .map(|p| (p.p[0] - truth[0][0]).hypot(p.p[1] - truth[0][1]))
+            .fold(f64::INFINITY, f64::min);
+        assert!(best < 1e-2, "true pose off the locus by {best}");
         let e = estimate(
             &views,
             Method::Fast,
@@ -1747,33 +1745,4 @@ pub fn run_bench(cfg: &BenchConfig) -> Result<Vec<(Method, MethodSummary)>, Qmap
             (m, summary)
         })
         .collect())
-}
-
-#[cfg(test)]
-mod bench_tests {
-    use super::*;
-
-    /// Tuning aid: `cargo test -p qmap --release --lib -- --ignored print_bench --nocapture`.
-    #[test]
-    #[ignore]
-    fn print_bench() {
-        let mut cfg = BenchConfig::default();
-        if let Ok(v) = std::env::var("QB_TRIALS") {
-            cfg.trials = v.parse().unwrap();
-        }
-        if let Ok(v) = std::env::var("QB_NOISE") {
-            let p: Vec<f64> = v.split(',').map(|x| x.parse().unwrap()).collect();
-            cfg.noise_deg = p[0];
-            cfg.heading_noise_deg = p[1];
-        }
-        if let Ok(v) = std::env::var("QB_METHODS") {
-            cfg.methods = v.split(',').map(|x| x.parse().unwrap()).collect();
-        }
-        if let Ok(v) = std::env::var("QB_PARAMS") {
-            cfg.params = serde_json::from_str(&v).unwrap();
-        }
-        for (m, s) in run_bench(&cfg).unwrap() {
-            println!("{:9} {}", m.name(), serde_json::to_string(&s).unwrap());
-        }
-    }
 }
