@@ -1,5 +1,6 @@
 //! Single-triplet estimation speed: one 3-view triplet (2° azimuth, 5° heading noise),
-//! single thread, for each method. Targets: fast ≤ 0.2 ms, full ≤ 20 ms.
+//! single thread, for each method. Targets: fast ≤ 0.2 ms, full ≤ 20 ms. Plus the speed of
+//! uniform sampling in a state's region.
 
 use criterion::{BenchmarkId, Criterion, criterion_group};
 use qmap::estimate::{
@@ -39,4 +40,21 @@ fn triplets(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, triplets);
+/// Uniform sampling inside a state's region (used to build the composition table):
+/// 20 000 draws, 1 000 from each state.
+fn sampling(c: &mut Criterion) {
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    c.bench_function("sample_in_state_20k", |b| {
+        b.iter(|| {
+            let mut acc = 0.0;
+            for s in qmap::edc::State::all() {
+                for _ in 0..1000 {
+                    acc += qmap::geometry::sample_in_state(s, &mut rng)[0];
+                }
+            }
+            black_box(acc)
+        })
+    });
+}
+
+criterion_group!(benches, triplets, sampling);
