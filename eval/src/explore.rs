@@ -45,7 +45,7 @@ use crate::record::{
     FinalScore, PlanningMs, RunRecord, StepRecord, canonical_triplets, score_estimates, truth_table,
 };
 use crate::sim::{BearingObs, Command, RangeScan, Sim, SimParams, wrap_angle};
-use crate::surfaces::{SurfaceMap, SurfaceParams};
+use crate::surfaces::{KnownMap, SurfaceMap, SurfaceParams};
 use crate::world::{RobotSpec, SensorSpec, World};
 
 /// Which policy drives the exploration.
@@ -125,6 +125,8 @@ pub struct ExploreParams {
     pub qualmap: QualMapParams,
     /// Surface-extraction parameters.
     pub surfaces: SurfaceParams,
+    /// Keep the known obstacles in `topo_graph::tfg` (true) or in [`SurfaceMap`].
+    pub use_tfg: bool,
     /// Roadmap parameters (its seed is replaced by the run seed).
     pub prm: PrmParams,
     /// Pure-pursuit parameters (speed limits are taken from the robot).
@@ -160,6 +162,7 @@ impl Default for ExploreParams {
             known_isc: 0.8,
             qualmap: QualMapParams::default(),
             surfaces: SurfaceParams::default(),
+            use_tfg: true,
             prm: PrmParams {
                 samples: 500,
                 ..PrmParams::default()
@@ -450,7 +453,7 @@ struct Loop {
     belief: Belief,
     qualmap: QualMap,
     coverage: CoverageGrid,
-    surfaces: SurfaceMap,
+    surfaces: KnownMap,
     prm: Option<Prm>,
     pursuit: PurePursuit,
     last_scan: RangeScan,
@@ -494,7 +497,12 @@ impl Loop {
             belief,
             qualmap: QualMap::new(params.qualmap, seed)?,
             coverage: CoverageGrid::new(world.bounds, params.coverage_cell),
-            surfaces: SurfaceMap::new(params.surfaces),
+            surfaces: if params.use_tfg {
+                let t = topo_graph::tfg::Tfg::new(Default::default()).map_err(up)?;
+                KnownMap::Tfg(Box::new(t), ObstacleSet::new())
+            } else {
+                KnownMap::Surfaces(SurfaceMap::new(params.surfaces))
+            },
             prm: None,
             pursuit,
             last_scan: scan,

@@ -204,3 +204,90 @@ impl SurfaceMap {
         Ok(set)
     }
 }
+
+/// The explorer's known obstacle map: its own scan surfaces ([`SurfaceMap`]) or the
+/// topological feature graph of `topo_graph::tfg` (surfaces merged across scans, shared
+/// corner vertices). Both take the same scans at the pose estimate.
+#[derive(Debug, Clone)]
+pub enum KnownMap {
+    /// Scan segments kept when new ([`SurfaceMap`]).
+    Surfaces(SurfaceMap),
+    /// The topological feature graph, with its planning geometry cached after changes.
+    Tfg(Box<topo_graph::tfg::Tfg>, ObstacleSet),
+}
+
+impl KnownMap {
+    /// Integrate one scan at the pose estimate; returns the changed boxes.
+    pub fn integrate(
+        &mut self,
+        pose: [f64; 3],
+        scan: &RangeScan,
+    ) -> Result<Vec<(Point, Point)>, EvalError> {
+        match self {
+            KnownMap::Surfaces(m) => m.integrate(pose, scan),
+            KnownMap::Tfg(t, cache) => {
+                let u = t
+                    .integrate_scan(
+                        Point::new(pose[0], pose[1]),
+                        pose[2],
+                        &scan.angles,
+                        &scan.ranges,
+                        scan.max_range,
+                    )
+                    .map_err(|e| EvalError::Upstream(e.to_string()))?;
+                if !u.changed.is_empty() {
+                    *cache = t
+                        .to_obstacles()
+                        .map_err(|e| EvalError::Upstream(e.to_string()))?;
+                }
+                Ok(u.changed)
+            }
+        }
+    }
+
+    /// Distance from `p` to the nearest known surface. `O(log n)`.
+    pub fn distance(&self, p: Point) -> f64 {
+        match self {
+            KnownMap::Surfaces(m) => m.distance(p),
+            KnownMap::Tfg(_, cache) => cache.distance(p),
+        }
+    }
+
+    /// Known surfaces plus landmark cylinders as one obstacle set.
+    pub fn obstacle_set(&self, cylinders: &[([f64; 2], f64)]) -> Result<ObstacleSet, EvalError> {
+        let mut set = match self {
+            KnownMap::Surfaces(m) => return m.obstacle_set(cylinders),
+            KnownMap::Tfg(_, cache) => cache.clone(),
+        };
+        for (c, r) in cylinders {
+            set.add_circle(Point::new(c[0], c[1]), *r)
+                .map_err(|e| EvalError::Upstream(e.to_string()))?;
+        }
+        Ok(set)
+    }
+
+    /// Surfaces as record edges.
+    pub fn edges(&self) -> Vec<TfgEdge> {
+        match self {
+            KnownMap::Surfaces(m) => m.edges(),
+            KnownMap::Tfg(t, _) => {
+                let g = t.graph();
+                g.edges
+                    .iter()
+                    .map(|e| TfgEdge {
+                        a: [g.vertices[e.a].position.x, g.vertices[e.a].position.y],
+                        b: [g.vertices[e.b].position.x, g.vertices[e.b].position.y],
+                    })
+                    .collect()
+            }
+        }
+    }
+
+    /// Number of vertices.
+    pub fn vertex_count(&self) -> usize {
+        match self {
+            KnownMap::Surfaces(m) => m.vertex_count(),
+            KnownMap::Tfg(t, _) => t.graph().vertices.len(),
+        }
+    }
+}

@@ -34,6 +34,9 @@ pub struct Args {
     /// Output directory.
     #[arg(long, default_value = "qexplore-out")]
     pub out: PathBuf,
+    /// Known obstacle map: `surfaces` (scan segments) or `tfg` (topological feature graph).
+    #[arg(long, default_value = "tfg")]
+    pub map: String,
 }
 
 /// Load a world given on the command line (exit 2 with the fault named).
@@ -186,6 +189,15 @@ pub fn run(args: Args) -> CliResult {
         }
         params.max_steps = m;
     }
+    params.use_tfg = match args.map.as_str() {
+        "surfaces" => false,
+        "tfg" => true,
+        m => {
+            return Err(CliError::bad(format!(
+                "--map: `{m}` is not one of surfaces, tfg"
+            )));
+        }
+    };
     prepare_out_dir(&args.out)?;
 
     let bar = if std::io::stderr().is_terminal() {
