@@ -72,6 +72,7 @@ fn explore_bad_input_exits_2_and_writes_nothing() {
     );
     assert_exit2(&["explore", "--max-steps", "0", "--out", o], "--max-steps");
     assert_exit2(&["explore", "--policy", "greedy", "--out", o], "--policy");
+    assert_exit2(&["explore", "--map", "grid", "--out", o], "--map");
     // Nothing was created for any of these.
     assert!(!out.exists(), "{:?}", files_in(&out));
     // An --out below a regular file cannot be created.
