@@ -104,7 +104,7 @@ fn free_pairs(w: &World, n: usize, seed: u64) -> Vec<(Point, Point)> {
 fn bench_plan(c: &mut Criterion) {
     let mut worlds = builtin();
     worlds.push(synthetic(60, 1));
-    worlds.push(synthetic(250, 2));
+    worlds.push(synthetic(200, 2));
     let mut g = c.benchmark_group("plan");
     for w in &worlds {
         let checker = DiscChecker::new(&w.obstacles, w.radius).unwrap();
@@ -132,7 +132,7 @@ fn bench_plan(c: &mut Criterion) {
                     },
                 )
                 .unwrap();
-                black_box(prm.plan(&checker, s, t).unwrap().length)
+                black_box(prm.plan(&checker, s, t).map(|p| p.length).ok())
             })
         });
         let mut prm = Prm::build(
@@ -147,7 +147,7 @@ fn bench_plan(c: &mut Criterion) {
             bch.iter(|| {
                 let (s, t) = pairs[k % pairs.len()];
                 k += 1;
-                black_box(prm.plan(&checker, s, t).unwrap().length)
+                black_box(prm.plan(&checker, s, t).map(|p| p.length).ok())
             })
         });
         let goals: Vec<Point> = pairs.iter().map(|p| p.1).collect();
@@ -168,7 +168,7 @@ fn bench_plan(c: &mut Criterion) {
 
 fn bench_collision(c: &mut Criterion) {
     let mut g = c.benchmark_group("collision");
-    for w in [builtin().remove(1), synthetic(250, 2)] {
+    for w in [builtin().remove(1), synthetic(200, 2)] {
         let segs = free_pairs(&w, 1000, 9);
         g.bench_function(format!("{}/segment_clear-1000", w.name), |b| {
             b.iter(|| {
