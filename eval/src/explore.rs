@@ -125,7 +125,8 @@ pub struct ExploreParams {
     pub qualmap: QualMapParams,
     /// Surface-extraction parameters.
     pub surfaces: SurfaceParams,
-    /// Keep the known obstacles in `topo_graph::tfg` (true) or in [`SurfaceMap`].
+    /// Keep the known obstacles in `topo_graph::tfg` (true) or in [`SurfaceMap`] (false,
+    /// the default: measured better in `bench explore` so far).
     pub use_tfg: bool,
     /// Roadmap parameters (its seed is replaced by the run seed).
     pub prm: PrmParams,
@@ -162,7 +163,7 @@ impl Default for ExploreParams {
             known_isc: 0.8,
             qualmap: QualMapParams::default(),
             surfaces: SurfaceParams::default(),
-            use_tfg: true,
+            use_tfg: false,
             prm: PrmParams {
                 samples: 500,
                 ..PrmParams::default()

@@ -109,10 +109,17 @@ impl Policy for NbvPolicy {
         });
         let Some((i, c)) = pick else {
             let best = d.ranked.iter().map(|c| c.gain.total()).fold(0.0, f64::max);
-            self.stop = format!(
-                "no reachable candidate with expected gain above {} (best {best:.4})",
-                self.min_gain
-            );
+            self.stop = if best >= self.min_gain {
+                format!(
+                    "every candidate with expected gain above {} lies near a goal that failed before",
+                    self.min_gain
+                )
+            } else {
+                format!(
+                    "no reachable candidate with expected gain above {} (best {best:.4})",
+                    self.min_gain
+                )
+            };
             return Ok(None);
         };
         let goal = [c.pose.x, c.pose.y];

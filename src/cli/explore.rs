@@ -35,7 +35,7 @@ pub struct Args {
     #[arg(long, default_value = "qexplore-out")]
     pub out: PathBuf,
     /// Known obstacle map: `surfaces` (scan segments) or `tfg` (topological feature graph).
-    #[arg(long, default_value = "tfg")]
+    #[arg(long, default_value = "surfaces")]
     pub map: String,
 }
 
