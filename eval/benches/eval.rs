@@ -15,7 +15,11 @@ fn sim_tick(c: &mut Criterion) {
     c.bench_function("sim tick + camera + 180-beam scan (arena)", |b| {
         b.iter(|| {
             k += 1;
-            let omega = if (k / 50).is_multiple_of(2) { 0.4 } else { -0.4 };
+            let omega = if (k / 50).is_multiple_of(2) {
+                0.4
+            } else {
+                -0.4
+            };
             sim.step(Command { v: 0.2, omega });
             let o = sim.observe_landmarks();
             let s = sim.scan();
