@@ -2,8 +2,6 @@
 //! `run` function. Every command prints exactly one JSON document (or JSON lines) on
 //! stdout; faults map to exit codes through [`CliError`].
 
-#![allow(dead_code)] // removed once every subcommand is wired in
-
 use std::io::Write;
 use std::path::Path;
 
