@@ -217,3 +217,38 @@ fn bench_triplet_bad_args() {
         "views",
     );
 }
+
+#[test]
+fn bench_triplet_params_file() {
+    let f = write_tmp(r#"{"full": {"draws": 4}, "baseline": {"samples": 200}}"#);
+    let path = f.path().to_str().unwrap();
+    let out = run(&["bench", "triplet", "--trials", "4", "--params", path], "");
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v = json(&out);
+    for m in ["full", "fast", "baseline"] {
+        let b = v[m]["brier"].as_f64().unwrap();
+        assert!((0.0..=2.0).contains(&b), "{m} brier {b}");
+        assert_eq!(v[m]["reliability"].as_array().unwrap().len(), 6);
+    }
+    let bad = write_tmp(r#"{"full": {"draws": 0}}"#);
+    assert_bad(
+        &run(
+            &["bench", "triplet", "--params", bad.path().to_str().unwrap()],
+            "",
+        ),
+        "--params",
+    );
+    let junk = write_tmp("{not json");
+    assert_bad(
+        &run(
+            &[
+                "bench",
+                "triplet",
+                "--params",
+                junk.path().to_str().unwrap(),
+            ],
+            "",
+        ),
+        junk.path().to_str().unwrap(),
+    );
+}

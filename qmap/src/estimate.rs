@@ -45,13 +45,25 @@
 //!   motion ray); for each draw the chain above is integrated over α, weighted by the
 //!   Gaussian C-bearing likelihood (width σφ), and every hypothesis contributes
 //!   `c_samples` points drawn from C's conditional Gaussian given the poses. States are
-//!   summed over all draws (draws weighted by their evidence).
+//!   summed over all draws (draws weighted by their evidence). This is importance
+//!   sampling with the noise prior as proposal: the perturbed A/B azimuths and headings
+//!   are *not* weighted again by their own likelihood (that would count their noise
+//!   twice); the weight is the likelihood of the remaining constraints (the C bearings)
+//!   times the position prior. The prior is the area prior above times a proper,
+//!   heavy-tailed prior on every camera position and on C, density (1 + d²/R²)⁻²/(πR²)
+//!   at distance d from the AB midpoint (`position_prior_radius` R, baselines), which
+//!   keeps far-away, ill-conditioned solutions from soaking up mass. On the bench the
+//!   result is calibrated (see [`MethodSummary::reliability`]); it is broader than the
+//!   fast method's because the fast method ignores the noise propagated into C.
 //! * [`Method::Fast`] — geometry only: the measured values define a single locus chain, no
 //!   noise samples; the residual tolerance is the inflated width
 //!   `sigma_scale·√(σφ² + σψ²)`; each hypothesis contributes its triangulated C.
 //! * [`Method::Baseline`] — Padgett-style: each view alone, no motion model (camera
 //!   anywhere on its locus, C anywhere on its ray, bearings perturbed by their noise),
-//!   views fused by product after mixing each with `floor` of the uniform distribution.
+//!   each view's posterior P(s | zᵢ) is mixed with `floor` of the uniform distribution
+//!   and the views are fused as independent evidence, P(s | z₁..zₙ) ∝ π(s)·Πᵢ P(s | zᵢ)/π(s),
+//!   with π the prior state distribution of C uniform in the prior disc (the prior every
+//!   per-view posterior already contains, so it is counted once, not n times).
 //!
 //! The estimator also gives the camera's own qualitative state in the AB frame for every
 //! view (qualitative localisation).
@@ -220,12 +232,21 @@ pub struct FullParams {
     pub c_samples: usize,
     /// The α-quadrature chain of each draw.
     pub chain: ChainParams,
+    /// Scale R (baselines) of a proper, heavy-tailed prior on the positions of the
+    /// cameras and of C: density (1 + d²/R²)⁻²/(πR²) at distance d from the AB midpoint.
+    /// 0 turns it off (improper uniform prior on positions).
+    pub position_prior_radius: f64,
+    /// Weight every hypothesis by C's Laplace evidence ∫ L(C)·p(C) dC (volume √det Σ_C
+    /// times the prior) instead of the peak C-bearing likelihood.
+    pub c_laplace: bool,
 }
 
 impl Default for FullParams {
     fn default() -> Self {
         FullParams {
-            draws: 32,
+            position_prior_radius: 2.0,
+            c_laplace: false,
+            draws: 64,
             c_samples: 4,
             chain: ChainParams {
                 first_samples: 96,
@@ -370,6 +391,10 @@ impl EstimatorParams {
         }
         if self.full.draws == 0 || self.full.draws > 100_000 {
             return bad("full.draws", "must be in 1..=100000");
+        }
+        let r = self.full.position_prior_radius;
+        if !(r >= 0.0 && r.is_finite()) {
+            return bad("full.position_prior_radius", "must be a finite number >= 0");
         }
         if self.full.c_samples > 100_000 {
             return bad("full.c_samples", "must be <= 100000");
@@ -548,13 +573,34 @@ struct Geo {
     c_prior_radius: f64,
     ray_samples: usize,
     area_prior: bool,
+    /// Scale R of the proper position prior of cameras and C (0: off, improper uniform).
+    pos_r: f64,
+    /// Weight a triangulated C by its Laplace evidence (volume and prior) rather than by
+    /// the peak likelihood.
+    c_laplace: bool,
 }
 
 impl Geo {
-    /// Log prior Jacobian of a chain of poses (0 when the area prior is off).
+    /// Log prior of a chain of poses: the area Jacobians (when the area prior is on) plus
+    /// the position prior of every camera (when `pos_r` > 0).
     fn lprior(&self, poses: &[Pose]) -> f64 {
+        let mut l = 0.0;
         if self.area_prior {
-            poses.iter().map(|p| p.lj).sum()
+            l += poses.iter().map(|p| p.lj).sum::<f64>();
+        }
+        if self.pos_r > 0.0 {
+            l += poses.iter().map(|p| self.lpos(p.p)).sum::<f64>();
+        }
+        l
+    }
+
+    /// Log density of the position prior at `x` (normalised; 0 when off): the 2-D
+    /// heavy-tailed density (1 + d²/R²)⁻² / (πR²), d = distance from the AB midpoint.
+    fn lpos(&self, x: [f64; 2]) -> f64 {
+        if self.pos_r > 0.0 {
+            let r2 = self.pos_r * self.pos_r;
+            let d2 = x[0] * x[0] + (x[1] - 0.5) * (x[1] - 0.5);
+            -2.0 * (d2 / r2).ln_1p() - (PI * r2).ln()
         } else {
             0.0
         }
@@ -687,11 +733,19 @@ fn fit_c(poses: &[Pose], meas: &[Meas], geo: &Geo, inv2s2: f64) -> CFit {
     // No Laplace volume factor (√det M⁻¹) for C: with an unbounded uniform prior it
     // favours far-away solutions, and measured on the bench it lowers accuracy; C's
     // prior is uniform in its bearings.
+    let mut logl = -ray_ssr(c, poses, meas) * inv2s2;
+    if geo.c_laplace {
+        // ∫ L(C) p(C) dC ≈ L(Ĉ)·2πσ²·√det(M⁻¹)·p(Ĉ), σ² = 1/(2·inv2s2).
+        let det_inv = inv[0] * inv[2] - inv[1] * inv[1];
+        logl += (PI / inv2s2).ln() + 0.5 * det_inv.max(1e-300).ln() + geo.lpos(c);
+    } else {
+        logl += geo.lpos(c);
+    }
     CFit {
         c,
         chol: [l11, l21, l22],
         ray: false,
-        logl: -ray_ssr(c, poses, meas) * inv2s2,
+        logl,
     }
 }
 
@@ -951,6 +1005,28 @@ fn extend_draw(d: &mut Draw, m: Meas, cfg: &ChainCfg, geo: &Geo, offset: f64) {
     refine_and_prune(d, cfg, geo);
 }
 
+/// Prior state distribution of C uniform (by area) in the disc of radius `r` baselines
+/// around the AB midpoint (0, 0.5): the prior implied by the baseline's per-view
+/// sampling. Midpoint rule on a 300×300 grid over the disc's bounding square, computed
+/// once per radius. O(9·10⁴).
+fn c_disc_prior(r: f64) -> [f64; NUM_STATES] {
+    const N: usize = 300;
+    let mut w = [0.0; NUM_STATES];
+    let h = 2.0 * r / N as f64;
+    for i in 0..N {
+        let x = -r + (i as f64 + 0.5) * h;
+        for j in 0..N {
+            let y = -r + (j as f64 + 0.5) * h;
+            if x * x + y * y <= r * r {
+                w[classify_frame(x, y + 0.5).index()] += 1.0;
+            }
+        }
+    }
+    let tot: f64 = w.iter().sum();
+    w.iter_mut().for_each(|x| *x /= tot);
+    w
+}
+
 /// The result of estimating one triplet.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Estimate {
@@ -978,6 +1054,8 @@ pub struct TripletEstimator {
     draws: Vec<Draw>,
     /// Baseline: per-view (C distribution, camera distribution).
     baseline_views: Vec<(Dist, Dist)>,
+    /// Baseline: C's prior state distribution (uniform in the prior disc).
+    c_prior: [f64; NUM_STATES],
     estimate: Estimate,
 }
 
@@ -1001,6 +1079,11 @@ impl TripletEstimator {
             views: Vec::new(),
             draws: Vec::new(),
             baseline_views: Vec::new(),
+            c_prior: if method == Method::Baseline {
+                c_disc_prior(params.geometry.c_prior_radius)
+            } else {
+                [1.0 / NUM_STATES as f64; NUM_STATES]
+            },
             estimate: Estimate {
                 distribution: Dist::uniform(),
                 map_state: Dist::uniform().argmax(),
@@ -1052,7 +1135,16 @@ impl TripletEstimator {
 
     fn geo(&self) -> Geo {
         let g = &self.params.geometry;
+        let (pos_r, c_laplace) = match self.method {
+            Method::Full => (
+                self.params.full.position_prior_radius,
+                self.params.full.c_laplace,
+            ),
+            _ => (0.0, false),
+        };
         Geo {
+            pos_r,
+            c_laplace,
             min_gamma: g.min_gamma,
             min_sin2: g.min_ray_angle_deg.to_radians().sin().powi(2),
             c_prior_radius: g.c_prior_radius,
@@ -1383,10 +1475,28 @@ impl TripletEstimator {
     }
 
     fn baseline_estimate(&self, bv: &[(Dist, Dist)]) -> Result<Estimate, QmapError> {
-        let mut d = Dist::uniform();
+        // Every per-view posterior P(s | zᵢ) already contains C's prior π(s) (uniform in the
+        // prior disc). Independent views fuse as P(s | z₁..zₙ) ∝ π(s)·Πᵢ P(s | zᵢ)/π(s):
+        // the product of per-view likelihoods times the prior once.
+        let prior = self.c_prior;
+        let mut w = prior;
         for (v, _) in bv {
-            d = d.fuse(v)?;
+            for (k, x) in w.iter_mut().enumerate() {
+                *x = if prior[k] > 0.0 {
+                    *x * v.probs()[k] / prior[k]
+                } else {
+                    0.0
+                };
+            }
+            let tot: f64 = w.iter().sum();
+            if !(tot > 0.0 && tot.is_finite()) {
+                return Err(QmapError::Degenerate(
+                    "baseline: the product of the per-view likelihoods is zero".into(),
+                ));
+            }
+            w.iter_mut().for_each(|x| *x /= tot);
         }
+        let d = Dist::from_weights(&w)?;
         Ok(Estimate {
             map_state: d.argmax(),
             distribution: d,
@@ -1507,6 +1617,49 @@ mod tests {
             })
             .collect();
         (a, b, c, poses)
+    }
+
+    #[test]
+    fn baseline_fuses_views_as_independent_evidence() {
+        let est = TripletEstimator::new(
+            Method::Baseline,
+            Noise::from_deg(2.0, 5.0),
+            EstimatorParams::default(),
+            0,
+        )
+        .unwrap();
+        let prior = est.c_prior;
+        assert!((prior.iter().sum::<f64>() - 1.0).abs() < 1e-12);
+        assert!(prior.iter().all(|&p| p > 0.0), "{prior:?}");
+        let w1: Vec<f64> = (0..NUM_STATES).map(|k| 1.0 + k as f64).collect();
+        let w2: Vec<f64> = (0..NUM_STATES).map(|k| 1.0 + (k % 3) as f64).collect();
+        let d1 = Dist::from_weights(&w1).unwrap();
+        let d2 = Dist::from_weights(&w2).unwrap();
+        let cam = Dist::uniform();
+        // one view: its posterior unchanged
+        let one = est.baseline_estimate(&[(d1.clone(), cam.clone())]).unwrap();
+        for k in 0..NUM_STATES {
+            assert!((one.distribution.probs()[k] - d1.probs()[k]).abs() < 1e-12);
+        }
+        // two views: P1·P2/π, normalised (the prior counted once)
+        let two = est
+            .baseline_estimate(&[(d1.clone(), cam.clone()), (d2.clone(), cam.clone())])
+            .unwrap();
+        let want: Vec<f64> = (0..NUM_STATES)
+            .map(|k| d1.probs()[k] * d2.probs()[k] / prior[k])
+            .collect();
+        let want = Dist::from_weights(&want).unwrap();
+        for k in 0..NUM_STATES {
+            assert!((two.distribution.probs()[k] - want.probs()[k]).abs() < 1e-12);
+        }
+        // a view equal to the prior carries no information
+        let pd = Dist::from_weights(&prior).unwrap();
+        let same = est
+            .baseline_estimate(&[(d1.clone(), cam.clone()), (pd, cam)])
+            .unwrap();
+        for k in 0..NUM_STATES {
+            assert!((same.distribution.probs()[k] - d1.probs()[k]).abs() < 1e-9);
+        }
     }
 
     #[test]
@@ -1633,6 +1786,46 @@ pub struct MethodSummary {
     pub ms_per_triplet: f64,
     /// Trials where the estimator returned an error (scored as the uniform distribution).
     pub failures: usize,
+    /// Mean Brier score Σᵢ(P(sᵢ) − [sᵢ = truth])² = mean DMSE² (a proper score: lowest in
+    /// expectation for the true posterior).
+    pub brier: f64,
+    /// Mean ln P(truth), each floored at ln 10⁻⁶ (the log score, also proper).
+    pub log_score: f64,
+    /// Mean probability of the most probable state (compare with `map_accuracy`).
+    pub mean_confidence: f64,
+    /// Reliability table over every (trial, state) pair whose probability p ≥ 0.05, in
+    /// the bins [0.05, 0.2), [0.2, 0.4), [0.4, 0.6), [0.6, 0.8), [0.8, 0.95), [0.95, 1]:
+    /// `[mean p, frequency of p's state being the truth, pairs]`. Calibrated: mean p ≈
+    /// frequency.
+    pub reliability: Vec<[f64; 3]>,
+}
+
+/// Bin edges of [`MethodSummary::reliability`].
+const RELIABILITY_EDGES: [f64; 7] = [0.05, 0.2, 0.4, 0.6, 0.8, 0.95, 1.0 + 1e-12];
+
+fn reliability(rows: &[&TrialScore]) -> Vec<[f64; 3]> {
+    let nb = RELIABILITY_EDGES.len() - 1;
+    let mut acc = vec![[0.0; 3]; nb];
+    for r in rows {
+        for (k, &p) in r.probs.iter().enumerate() {
+            if let Some(b) =
+                (0..nb).find(|&b| p >= RELIABILITY_EDGES[b] && p < RELIABILITY_EDGES[b + 1])
+            {
+                acc[b][0] += p;
+                acc[b][1] += if k == r.truth { 1.0 } else { 0.0 };
+                acc[b][2] += 1.0;
+            }
+        }
+    }
+    acc.iter()
+        .map(|a| {
+            if a[2] > 0.0 {
+                [a[0] / a[2], a[1] / a[2], a[2]]
+            } else {
+                [f64::NAN, f64::NAN, 0.0]
+            }
+        })
+        .collect()
 }
 
 /// Scores of one trial and method.
@@ -1643,6 +1836,8 @@ struct TrialScore {
     cam_ok: bool,
     ms: f64,
     failed: bool,
+    probs: [f64; NUM_STATES],
+    truth: usize,
 }
 
 /// One random trial of [`run_bench`]: world positions of A, B, C and camera poses.
@@ -1716,6 +1911,8 @@ pub fn run_bench(cfg: &BenchConfig) -> Result<Vec<(Method, MethodSummary)>, Qmap
                     cam_ok: cam == Some(cam_truth),
                     ms,
                     failed,
+                    probs: *d.probs(),
+                    truth: truth.index(),
                 });
             }
             Ok(out)
@@ -1741,6 +1938,18 @@ pub fn run_bench(cfg: &BenchConfig) -> Result<Vec<(Method, MethodSummary)>, Qmap
                 camera_accuracy: col.iter().filter(|s| s.cam_ok).count() as f64 / n,
                 ms_per_triplet: f(&|s| s.ms)[1],
                 failures: col.iter().filter(|s| s.failed).count(),
+                brier: col.iter().map(|s| s.s.dmse * s.s.dmse).sum::<f64>() / n,
+                log_score: col
+                    .iter()
+                    .map(|s| s.s.gt_likelihood.max(1e-6).ln())
+                    .sum::<f64>()
+                    / n,
+                mean_confidence: col
+                    .iter()
+                    .map(|s| s.probs.iter().copied().fold(0.0, f64::max))
+                    .sum::<f64>()
+                    / n,
+                reliability: reliability(&col),
             };
             (m, summary)
         })

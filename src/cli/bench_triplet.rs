@@ -1,7 +1,7 @@
 //! `qexplore bench triplet`: the seed's single-triplet experiment (see INTERFACE.md).
 
-use super::{CliError, CliResult, emit_json};
-use qmap::estimate::{BenchConfig, Method, MethodSummary, run_bench};
+use super::{CliError, CliResult, emit_json, parse_json, read_file};
+use qmap::estimate::{BenchConfig, EstimatorParams, Method, MethodSummary, run_bench};
 use std::collections::BTreeMap;
 
 /// Arguments of `qexplore bench triplet`.
@@ -25,6 +25,10 @@ pub struct Args {
     /// Comma-separated subset of methods (full, fast, baseline).
     #[arg(long, value_delimiter = ',', default_value = "full,fast,baseline")]
     methods: Vec<String>,
+    /// JSON file of estimator parameters (`qmap::estimate::EstimatorParams`; missing
+    /// fields keep their defaults).
+    #[arg(long)]
+    params: Option<std::path::PathBuf>,
 }
 
 #[derive(serde::Serialize)]
@@ -59,7 +63,15 @@ pub fn run(args: Args) -> CliResult {
         .map(|m| m.trim().parse::<Method>())
         .collect::<Result<Vec<_>, _>>()
         .map_err(|e| CliError::bad(format!("--methods: {e}")))?;
+    let params: EstimatorParams = match &args.params {
+        Some(path) => parse_json(&read_file(path)?, &path.display().to_string())?,
+        None => EstimatorParams::default(),
+    };
+    params
+        .validate()
+        .map_err(|e| CliError::bad(format!("--params: {e}")))?;
     let cfg = BenchConfig {
+        params,
         trials: args.trials,
         views: args.views,
         noise_deg: args.noise_deg,
