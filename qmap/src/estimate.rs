@@ -32,7 +32,8 @@
 //! * **Prior.** With `area_prior` every hypothesis is weighted by the area Jacobian of
 //!   its poses (|∂P/∂(α, γ)| = r·sin α/sin²γ for the first camera, t·|∂t/∂γ| for a pose
 //!   reached along a ray), i.e. a uniform prior on camera positions rather than on the
-//!   measurements; this removes spurious solutions with a camera next to A or B.
+//!   measurements; this removes spurious solutions with a camera next to A or B. The full
+//!   method adds a proper position prior on cameras and C (see [`Method::Full`]).
 //! * **Fallbacks.** If fewer than `rebuild_below` hypotheses survive a view, all views are
 //!   replayed on an 8× finer grid; if the fast method still finds no chain (the ray at
 //!   the measured heading misses the next locus), the last heading is retried at
@@ -237,7 +238,10 @@ pub struct FullParams {
     /// 0 turns it off (improper uniform prior on positions).
     pub position_prior_radius: f64,
     /// Weight every hypothesis by C's Laplace evidence ∫ L(C)·p(C) dC (volume √det Σ_C
-    /// times the prior) instead of the peak C-bearing likelihood.
+    /// times the prior) instead of the peak C-bearing likelihood times the prior. Off by
+    /// default: on the bench (300 trials, 2°/5°, seeds 0–2) it gave a slightly worse
+    /// Brier score (0.44/0.40/0.43 against 0.41/0.37/0.40) — the Gaussian approximation
+    /// of C is poor for the nearly parallel rays whose volume factor it inflates.
     pub c_laplace: bool,
 }
 
