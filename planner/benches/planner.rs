@@ -3,6 +3,7 @@
 use criterion::{Criterion, criterion_group, criterion_main};
 use planner::focused::{RelaxationSettings, greedy_select, relaxation_bound};
 use planner::focused_bench::random_bearing_instance;
+use planner::gain::{GainContext, belief_landmarks};
 use planner::nbv::{NbvParams, PlanContext, decide};
 use planner::scenario::random_scenario;
 use rand::SeedableRng;
@@ -39,6 +40,23 @@ fn nbv_decision(c: &mut Criterion) {
         c.bench_function(&format!("nbv_decision_{n}_landmarks"), |bch| {
             bch.iter(|| black_box(decide(&ctx, &mut prm, &params).unwrap()))
         });
+        // Stage B alone: the estimator re-scoring of the decision's shortlist.
+        let gauss = belief_landmarks(&sc.belief);
+        let gctx = GainContext::new(
+            &gauss,
+            &sc.map,
+            &params.gain,
+            sc.belief.params().sensor.max_range,
+        );
+        let req: Vec<([f64; 3], &[u32])> = d
+            .ranked
+            .iter()
+            .map(|s| ([s.pose.x, s.pose.y, s.pose.theta], s.visible.as_slice()))
+            .collect();
+        c.bench_function(
+            &format!("gain_stage_b_{}_candidates_{n}_landmarks", req.len()),
+            |bch| bch.iter(|| black_box(gctx.rescore(&req))),
+        );
     }
 }
 

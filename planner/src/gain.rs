@@ -1,5 +1,33 @@
-//! Expected ISC gain of a viewpoint.
+//! Expected ISC gain of a viewpoint, by a two-stage scorer.
 //!
+//! **Two stages** (the usual cheap-surrogate-then-exact re-ranking of next-best-view
+//! planners). Stage A ([`GainContext::gain`]) scores every candidate with the
+//! view-geometry surrogate below (microseconds per triplet). Stage B
+//! ([`GainContext::rescore`]) re-scores the `rescore_top` best candidates by stage A with
+//! the real single-triplet estimator (qmap, fast method): for each such candidate, the
+//! `rescore_triplets` least-known triplets it sees (lowest present ISC first) get
+//!
+//! `E[ISC_post] = (1/S) Σₛ ISC(estimator fed the recorded views + the candidate's view,
+//! measurements simulated at landmark draw s from the belief)`,
+//!
+//! with S = `rescore_samples` draws of (A, B, C) from the metric belief (so the expectation
+//! is over the belief, not at its mean), at most `rescore_max_views` recorded views (evenly
+//! spaced), bearings and move headings simulated with their noise by
+//! [`qmap::estimate::simulate_views`], and views the estimator rejects skipped, as a host
+//! map skips them. The camera's direction at a recorded view is a gauge (every measurement
+//! is relative to it): it faces the triplet. Gain = Σ max(0, E[ISC_post] − present ISC)
+//! over those triplets (present = the host's ISC, else the estimator's after the recorded
+//! views), plus the stage-A gain of the other triplets it sees, plus the composition term
+//! recomputed from the new posteriors. Draws, simulated noise and estimator seeds depend
+//! only on the decision seed and the triplet ids (common random numbers: candidates differ
+//! only by their own view); the (candidate, triplet) jobs run in parallel with rayon and
+//! are collected in order, so a decision is deterministic. [`GainTerms::stage`] tells
+//! which stage scored a candidate. Measured (planner/tests/gain_vs_estimator.rs): against
+//! an independent run of the estimator, stage B ranks viewpoints with Spearman ρ ≈ 0.6,
+//! the surrogate of stage A with ρ ≈ 0 — stage A is a cheap shortlist filter only (its
+//! composition, frontier and path terms carry most of its ranking).
+//!
+//! **Stage A: triplet record and surrogate.**
 //! **Triplet record.** For every canonical triplet (a < b < c, read AB:C) the planner keeps
 //! the camera positions from which all three landmarks were seen together (the views the
 //! single-triplet estimator has), and the triplet's present ISC from the qualitative map
@@ -29,14 +57,16 @@
 //! candidate is the increase of these levels (over unseen triplets) that its predicted
 //! posteriors cause.
 //!
-//! Cost per candidate: O(T_v·S_o·S_i) classifications for T_v triplets in view, plus
-//! O(T_v·n) for composition; candidates are scored in parallel (rayon).
+//! Cost per candidate: stage A O(T_v·S_o·S_i) classifications for T_v triplets in view,
+//! plus O(T_v·n) for composition; stage B O(M·S·V) estimator steps (fast method) for M
+//! triplets, S draws and V views. Both stages run in parallel (rayon).
 
 use crate::belief::Belief;
 use crate::error::PlannerError;
 use crate::geom::dist;
 use qmap::dist::max_entropy;
 use qmap::edc::NUM_STATES;
+use qmap::estimate::{EstimatorParams, Method, Noise, TripletEstimator, mix_seed, simulate_views};
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -143,6 +173,20 @@ pub struct GainParams {
     pub composition_weight: f64,
     /// Seed of the sampling (common random numbers across candidates).
     pub seed: u64,
+    /// Stage B: candidates (best by stage A) re-scored with the single-triplet estimator
+    /// (0 disables stage B).
+    pub rescore_top: usize,
+    /// Stage B: triplets per candidate run through the estimator (least known first).
+    pub rescore_triplets: usize,
+    /// Stage B: landmark draws from the belief per (candidate, triplet).
+    pub rescore_samples: usize,
+    /// Stage B: recorded views of a triplet used at most (evenly spaced, first and last
+    /// kept), before the candidate's view.
+    pub rescore_max_views: usize,
+    /// Stage B: heading noise σψ of the simulated moves (rad).
+    pub heading_sigma: f64,
+    /// Stage B: parameters of the single-triplet estimator (fast method).
+    pub estimator: EstimatorParams,
 }
 
 impl Default for GainParams {
@@ -156,6 +200,12 @@ impl Default for GainParams {
             alpha: 0.5,
             composition_weight: 0.5,
             seed: 0,
+            rescore_top: 16,
+            rescore_triplets: 4,
+            rescore_samples: 3,
+            rescore_max_views: 8,
+            heading_sigma: 3f64.to_radians(),
+            estimator: EstimatorParams::default(),
         }
     }
 }
@@ -433,6 +483,29 @@ pub struct GainTerms {
     pub composed: f64,
     /// Exploration value (frontiers).
     pub explore: f64,
+    /// Which stage produced `observed` and `composed`.
+    #[serde(default)]
+    pub stage: GainStage,
+    /// Stage B: triplets whose posterior came from the single-triplet estimator (the
+    /// others seen, beyond `rescore_triplets`, keep their stage-A posterior).
+    #[serde(default)]
+    pub triplets_estimated: usize,
+    /// Stage B: simulated views the estimator rejected (degenerate geometry or no
+    /// consistent camera path), summed over triplets and draws; a rejected view is
+    /// skipped, as a host map skips it.
+    #[serde(default)]
+    pub estimator_failures: usize,
+}
+
+/// Which stage of the two-stage scorer produced a candidate's gain terms.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GainStage {
+    /// Stage A only: the view-geometry surrogate.
+    #[default]
+    Surrogate,
+    /// Stage B: re-scored with the single-triplet estimator.
+    Estimator,
 }
 
 impl GainTerms {
@@ -465,6 +538,10 @@ pub struct GainContext<'a> {
     known: Vec<usize>,
     /// Triplets whose present ISC is at least this are not re-evaluated.
     pub saturation: f64,
+    /// Landmark ids by dense index.
+    ids: Vec<u32>,
+    /// Landmark Gaussians by dense index.
+    gauss: Vec<LandmarkGauss>,
 }
 
 impl<'a> GainContext<'a> {
@@ -530,6 +607,8 @@ impl<'a> GainContext<'a> {
             pre: Vec::new(),
             rec: Vec::new(),
             saturation: 0.98,
+            gauss: ids.iter().map(|id| landmarks[id]).collect(),
+            ids: ids.clone(),
         };
         let mut rec: Vec<Option<&'a TripletRecord>> = vec![None; n * n * n];
         for (k, r) in &map.records {
@@ -637,33 +716,60 @@ impl<'a> GainContext<'a> {
         Ok(self.posterior_idx([g(key[0])?, g(key[1])?, g(key[2])?], q))
     }
 
-    /// Gain terms of a viewpoint `q` that sees `visible` (ids, ascending): the exploit term
-    /// over the triplets among them and the one-step composed gain on unseen triplets.
-    /// O(T_v·S_o·S_i + T_v·n·log T_v).
-    pub fn gain(&self, q: [f64; 2], visible: &[u32]) -> GainTerms {
-        let mut terms = GainTerms::default();
-        let n = self.n;
-        let vi: Vec<usize> = visible
+    /// Stage-A (present ISC, expected posterior ISC) of every triplet among `visible`
+    /// (ids; unknown ids ignored), with dense index and landmark indices. O(T_v·S_o·S_i).
+    fn visible_posteriors(&self, q: [f64; 2], visible: &[u32]) -> Vec<SeenTriplet> {
+        let mut vi: Vec<usize> = visible
             .iter()
             .filter_map(|id| self.index.get(id).copied())
             .collect();
-        let mut changed: Vec<(usize, f64)> = Vec::new();
+        vi.sort_unstable();
+        vi.dedup();
+        let mut out = Vec::new();
         for a in 0..vi.len() {
             for b in a + 1..vi.len() {
                 for c in b + 1..vi.len() {
-                    let (present, post) = self.posterior_idx([vi[a], vi[b], vi[c]], q);
-                    terms.triplets_seen += 1;
-                    terms.observed += (post - present).max(0.0);
-                    let t = tri(n, vi[a], vi[b], vi[c]);
-                    if post > self.levels[t] + 1e-12 {
-                        changed.push((t, post));
-                    }
+                    let ix = [vi[a], vi[b], vi[c]];
+                    let (present, post) = self.posterior_idx(ix, q);
+                    out.push(SeenTriplet {
+                        t: tri(self.n, ix[0], ix[1], ix[2]),
+                        ix,
+                        present,
+                        post,
+                    });
                 }
             }
         }
-        if self.params.composition_weight <= 0.0 || changed.is_empty() {
-            return terms;
+        out
+    }
+
+    /// Gain terms of a viewpoint `q` that sees `visible` (ids, ascending): the exploit term
+    /// over the triplets among them and the one-step composed gain on unseen triplets
+    /// (stage A, the surrogate). O(T_v·S_o·S_i + T_v·n·log T_v).
+    pub fn gain(&self, q: [f64; 2], visible: &[u32]) -> GainTerms {
+        let seen = self.visible_posteriors(q, visible);
+        let mut terms = GainTerms {
+            triplets_seen: seen.len(),
+            ..GainTerms::default()
+        };
+        let mut changed: Vec<(usize, f64)> = Vec::new();
+        for s in &seen {
+            terms.observed += (s.post - s.present).max(0.0);
+            if s.post > self.levels[s.t] + 1e-12 {
+                changed.push((s.t, s.post));
+            }
         }
+        terms.composed = self.composed_gain(changed);
+        terms
+    }
+
+    /// Weighted increase of the composition levels of unseen triplets when the triplets in
+    /// `changed` (dense index, new level) rise. O(C·n·log(C + K)).
+    fn composed_gain(&self, mut changed: Vec<(usize, f64)>) -> f64 {
+        if self.params.composition_weight <= 0.0 || changed.is_empty() {
+            return 0.0;
+        }
+        let n = self.n;
         // Sources: every triplet with a level (known, or raised by this view), indexed by
         // its three pairs; targets are composed from two sources sharing a pair.
         changed.sort_by_key(|c| c.0);
@@ -713,9 +819,241 @@ impl<'a> GainContext<'a> {
         raised.sort_by(|x, y| x.0.cmp(&y.0).then(y.1.total_cmp(&x.1)));
         raised.dedup_by_key(|x| x.0);
         let inc: f64 = raised.iter().map(|&(t, v)| v - self.composed[t]).sum();
-        terms.composed = self.params.composition_weight * inc;
-        terms
+        self.params.composition_weight * inc
     }
+
+    /// Stage B for one triplet seen from camera pose `q` = [x, y, θ]: (present ISC,
+    /// expected posterior ISC under the fast single-triplet estimator, views the estimator
+    /// rejected summed over the draws). For each of `rescore_samples` draws of (A, B, C)
+    /// from the belief: the recorded views (at most `rescore_max_views`) and then `q` are
+    /// simulated with [`simulate_views`] (bearing noise `azimuth_sigma`; heading of each
+    /// move with noise `heading_sigma`), and fed to the estimator as a host map does (a
+    /// rejected view is skipped, so a view from `q` that the estimator rejects is worth
+    /// nothing in that draw); the ISC after the last view is averaged over the draws. Present ISC = the host's, else the estimator's mean ISC after the recorded
+    /// views, else 0 (no view). The draws, the simulated noise and the estimator seed
+    /// depend only on the decision seed and the triplet (common random numbers across
+    /// candidates). O(S·V) estimator steps.
+    pub fn estimator_posterior(
+        &self,
+        key: &TripletKey,
+        q: [f64; 3],
+    ) -> Result<(f64, f64, usize), PlannerError> {
+        let g = |id: u32| {
+            self.index
+                .get(&id)
+                .copied()
+                .ok_or(PlannerError::UnknownLandmark(id))
+        };
+        Ok(self.estimator_idx([g(key[0])?, g(key[1])?, g(key[2])?], q))
+    }
+
+    fn estimator_idx(&self, ix: [usize; 3], q: [f64; 3]) -> (f64, f64, usize) {
+        let p = self.params;
+        let t = tri(self.n, ix[0], ix[1], ix[2]);
+        let rec = self.rec[t];
+        let host = rec.and_then(|r| r.isc);
+        let all: &[[f64; 2]] = rec.map(|r| r.views.as_slice()).unwrap_or(&[]);
+        let views = thin_views(all, p.rescore_max_views.max(1));
+        let noise = Noise {
+            azimuth: p.azimuth_sigma,
+            heading: p.heading_sigma,
+        };
+        let key = [self.ids[ix[0]], self.ids[ix[1]], self.ids[ix[2]]];
+        let base = key.iter().fold(mix_seed(p.seed, 0x00B5_7A6E), |h, &id| {
+            mix_seed(h, id as u64)
+        });
+        let (mut pre, mut post, mut failed) = (0.0, 0.0, 0usize);
+        for s in 0..p.rescore_samples.max(1) {
+            let seed = mix_seed(base, s as u64);
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let mut draw = |gs: &LandmarkGauss| {
+                let z0: f64 = StandardNormal.sample(&mut rng);
+                let z1: f64 = StandardNormal.sample(&mut rng);
+                gs.sample(z0, z1)
+            };
+            let [a, b, c] = [
+                draw(&self.gauss[ix[0]]),
+                draw(&self.gauss[ix[1]]),
+                draw(&self.gauss[ix[2]]),
+            ];
+            let centre = [(a[0] + b[0] + c[0]) / 3.0, (a[1] + b[1] + c[1]) / 3.0];
+            // Recorded views keep positions only; the estimator's measurements are all
+            // relative to the camera axis, so its direction is a gauge: face the triplet.
+            let mut poses: Vec<[f64; 3]> = views
+                .iter()
+                .map(|v| [v[0], v[1], (centre[1] - v[1]).atan2(centre[0] - v[0])])
+                .collect();
+            poses.push(q);
+            let (b0, a0, f) = self.run_estimator([a, b, c], &poses, noise, seed, &mut rng);
+            pre += b0;
+            post += a0;
+            failed += f;
+        }
+        let k = p.rescore_samples.max(1) as f64;
+        let present = host.unwrap_or(pre / k);
+        (present, post / k, failed)
+    }
+
+    /// Feed simulated views from `poses` (the last is the candidate's) to a fast estimator
+    /// the way a host map does: the heading of each move is attached to the previous
+    /// accepted view, and a view the estimator rejects (degenerate or inconsistent
+    /// geometry) is skipped, leaving it unchanged. Returns (ISC before the candidate's view,
+    /// ISC after it, rejected views). O(V) estimator steps.
+    fn run_estimator(
+        &self,
+        lm: [[f64; 2]; 3],
+        poses: &[[f64; 3]],
+        noise: Noise,
+        seed: u64,
+        rng: &mut ChaCha8Rng,
+    ) -> (f64, f64, usize) {
+        use rand_distr::Distribution as _;
+        let Ok(mut est) = TripletEstimator::new(
+            Method::Fast,
+            noise,
+            self.params.estimator,
+            mix_seed(seed, 1),
+        ) else {
+            return (0.0, 0.0, poses.len());
+        };
+        let mut failed = 0;
+        let mut last: Option<[f64; 3]> = None;
+        let mut before = 0.0;
+        let m = poses.len().saturating_sub(1);
+        for (i, pose) in poses.iter().enumerate() {
+            if i == m {
+                before = if last.is_some() {
+                    est.distribution().isc()
+                } else {
+                    0.0
+                };
+            }
+            let view = simulate_views(lm[0], lm[1], lm[2], &[*pose], noise, &mut *rng)
+                .ok()
+                .and_then(|v| v.first().copied());
+            let nz: f64 = StandardNormal.sample(&mut *rng);
+            let Some(view) = view else {
+                failed += 1;
+                continue;
+            };
+            let mut trial = est.clone();
+            if let Some(lp) = last {
+                let h = (pose[1] - lp[1]).atan2(pose[0] - lp[0]) - lp[2] + noise.heading * nz;
+                if trial
+                    .set_last_heading(qmap::estimate::wrap_angle(h))
+                    .is_err()
+                {
+                    failed += 1;
+                    continue;
+                }
+            }
+            match trial.add_view(view) {
+                Ok(_) => {
+                    est = trial;
+                    last = Some(*pose);
+                }
+                Err(_) => failed += 1,
+            }
+        }
+        let after = if last.is_some() {
+            est.distribution().isc()
+        } else {
+            0.0
+        };
+        (before, after, failed)
+    }
+
+    /// Stage B of the two-stage scorer for a batch of candidates, each given as its camera
+    /// pose [x, y, θ] and the landmark ids it would see. For every candidate, up to
+    /// `rescore_triplets` of the triplets it sees (least known first: lowest present
+    /// level, then key; saturated ones skipped) get their expected posterior from
+    /// [`GainContext::estimator_posterior`]; the rest keep the stage-A posterior. Observed
+    /// gain = Σ max(0, posterior − present); the composed gain is recomputed from the
+    /// stage-B posteriors. All (candidate, triplet) jobs run in parallel (rayon) and are
+    /// collected in order, so the result is deterministic. O(K·M·S·V) estimator steps.
+    pub fn rescore(&self, candidates: &[([f64; 3], &[u32])]) -> Vec<GainTerms> {
+        use rayon::prelude::*;
+        let seen: Vec<Vec<SeenTriplet>> = candidates
+            .par_iter()
+            .map(|(q, vis)| self.visible_posteriors([q[0], q[1]], vis))
+            .collect();
+        let mut jobs: Vec<(usize, usize)> = Vec::new();
+        for (ci, st) in seen.iter().enumerate() {
+            let mut order: Vec<usize> = (0..st.len())
+                .filter(|&k| st[k].present < self.saturation)
+                .collect();
+            order.sort_by(|&x, &y| {
+                self.levels[st[x].t]
+                    .total_cmp(&self.levels[st[y].t])
+                    .then(st[x].t.cmp(&st[y].t))
+            });
+            order.truncate(self.params.rescore_triplets);
+            jobs.extend(order.into_iter().map(|k| (ci, k)));
+        }
+        let results: Vec<(f64, f64, usize)> = jobs
+            .par_iter()
+            .map(|&(ci, k)| self.estimator_idx(seen[ci][k].ix, candidates[ci].0))
+            .collect();
+        let mut stage_b: Vec<Vec<Option<(f64, f64, usize)>>> =
+            seen.iter().map(|st| vec![None; st.len()]).collect();
+        for (&(ci, k), r) in jobs.iter().zip(results) {
+            stage_b[ci][k] = Some(r);
+        }
+        seen.iter()
+            .enumerate()
+            .map(|(ci, st)| {
+                let mut terms = GainTerms {
+                    triplets_seen: st.len(),
+                    stage: GainStage::Estimator,
+                    ..GainTerms::default()
+                };
+                let mut changed: Vec<(usize, f64)> = Vec::new();
+                for (k, s) in st.iter().enumerate() {
+                    let (present, post) = match stage_b[ci][k] {
+                        Some((pr, po, f)) => {
+                            terms.triplets_estimated += 1;
+                            terms.estimator_failures += f;
+                            (pr, po)
+                        }
+                        None => (s.present, s.post),
+                    };
+                    terms.observed += (post - present).max(0.0);
+                    if post > self.levels[s.t] + 1e-12 {
+                        changed.push((s.t, post));
+                    }
+                }
+                terms.composed = self.composed_gain(changed);
+                terms
+            })
+            .collect()
+    }
+}
+
+/// One triplet in view of a candidate, with its stage-A posterior.
+#[derive(Debug, Clone, Copy)]
+struct SeenTriplet {
+    /// Dense index.
+    t: usize,
+    /// Landmark indices.
+    ix: [usize; 3],
+    /// Present ISC.
+    present: f64,
+    /// Stage-A expected posterior ISC.
+    post: f64,
+}
+
+/// At most `max` of `views`, evenly spaced, first and last kept, order preserved. O(max).
+fn thin_views(views: &[[f64; 2]], max: usize) -> Vec<[f64; 2]> {
+    if views.len() <= max {
+        return views.to_vec();
+    }
+    if max == 1 {
+        return vec![views[views.len() - 1]];
+    }
+    let last = (views.len() - 1) as f64;
+    (0..max)
+        .map(|i| views[((i as f64) * last / (max - 1) as f64).round() as usize])
+        .collect()
 }
 
 /// Dense index of the unordered triple {i, j, k} (sorted) in an n³ array.
@@ -826,6 +1164,50 @@ mod tests {
             assert_eq!(fast_state(a, b, c), Some(want), "{a:?} {b:?} {c:?}");
         }
         assert_eq!(fast_state([1.0, 1.0], [1.0, 1.0], [0.0, 0.0]), None);
+    }
+
+    #[test]
+    fn thin_views_keeps_first_and_last_in_order() {
+        let v: Vec<[f64; 2]> = (0..10).map(|i| [i as f64, 0.0]).collect();
+        assert_eq!(thin_views(&v, 20), v);
+        let t = thin_views(&v, 4);
+        assert_eq!(t.len(), 4);
+        assert_eq!(t[0], v[0]);
+        assert_eq!(t[3], v[9]);
+        assert!(t.windows(2).all(|w| w[0][0] < w[1][0]));
+        assert_eq!(thin_views(&v, 1), vec![v[9]]);
+    }
+
+    #[test]
+    fn stage_b_gain_is_the_estimator_posterior_minus_present() {
+        let p = GainParams {
+            composition_weight: 0.0,
+            ..GainParams::default()
+        };
+        let l = lms();
+        let mut map = TripletMap::new(0.2);
+        map.record_view([3.0, -1.0], &[1, 2, 3]);
+        map.record_view([3.5, 0.5], &[1, 2, 3]);
+        map.set_isc([1, 2, 3], 0.3).unwrap();
+        let ctx = GainContext::new(&l, &map, &p, 6.0);
+        let q = [-2.0, 1.0, 0.0];
+        let t = ctx.rescore(&[(q, &[1, 2, 3])]);
+        let (present, post, _) = ctx.estimator_posterior(&[1, 2, 3], q).unwrap();
+        assert_eq!(present, 0.3);
+        assert_eq!(t[0].stage, GainStage::Estimator);
+        assert_eq!(t[0].triplets_estimated, 1);
+        assert!((t[0].observed - (post - present).max(0.0)).abs() < 1e-12);
+        assert!(ctx.estimator_posterior(&[1, 2, 9], q).is_err());
+        // Cap of zero triplets: the stage-A posteriors are kept.
+        let p0 = GainParams {
+            rescore_triplets: 0,
+            ..p.clone()
+        };
+        let ctx0 = GainContext::new(&l, &map, &p0, 6.0);
+        let t0 = ctx0.rescore(&[(q, &[1, 2, 3])]);
+        let a = ctx0.gain([q[0], q[1]], &[1, 2, 3]);
+        assert_eq!(t0[0].triplets_estimated, 0);
+        assert!((t0[0].observed - a.observed).abs() < 1e-12);
     }
 
     #[test]

@@ -9,14 +9,18 @@
 //!   supplied by the host's navigation stack.
 //! - [`candidates`]: viewpoints on rings around landmarks whose triplets still lack views
 //!   and at frontiers, kept if collision-free and reachable on the PRM.
-//! - [`gain`]: the expected ISC gain of a viewpoint. ISC = 1 − H/ln 20. For each triplet
-//!   the candidate would see (range, field of view, line of sight through the known
-//!   obstacles), a view-geometry surrogate of the single-triplet estimator (bearing-only
-//!   triangulation information of the views, EDC-state histogram of samples) is evaluated
-//!   over draws of the landmarks from the belief; its predicted reduction of the residual
-//!   uncertainty 1 − ISC is applied to the map's present ISC. Composition carries the
-//!   raised ISCs to unseen triplets by one step of the decay model,
-//!   ISC_t = (1 − α²)(ISC₁ + ISC₂)/2 with α = 0.5.
+//! - [`gain`]: the expected ISC gain of a viewpoint (ISC = 1 − H/ln 20), by a two-stage
+//!   scorer. Stage A ranks every candidate cheaply: for each triplet it would see (range,
+//!   field of view, line of sight through the known obstacles), a view-geometry surrogate
+//!   of the single-triplet estimator (bearing-only triangulation information of the views,
+//!   EDC-state histogram of samples) evaluated over draws of the landmarks from the belief,
+//!   its predicted reduction of the residual uncertainty 1 − ISC applied to the map's
+//!   present ISC. Stage B re-scores the best few with the real single-triplet estimator
+//!   (qmap, fast method): for the least-known triplets each sees, measurements of the
+//!   recorded views plus the candidate's view are simulated at a few landmark draws from
+//!   the belief and fed to the estimator; the mean posterior ISC minus the present ISC is
+//!   the gain. Composition carries the raised ISCs to unseen triplets by one step of the
+//!   decay model, ISC_t = (1 − α²)(ISC₁ + ISC₂)/2 with α = 0.5.
 //! - [`focused`]: the collision probability along a path,
 //!   P(x) ≈ exp(−δᵀ Σ(x)⁻¹ δ) (δ the clearance vector to the nearest obstacle point, Σ(x)
 //!   the pose covariance predicted along the path) or the half-plane tail Φ(−c/σₙ);
@@ -24,8 +28,9 @@
 //!   measurements maximising log det(Λ₀ + Σ AᵢAᵢᵀ) greedily (determinant lemma) and bounds
 //!   every selection by the convex relaxation solved with clarabel using second-order and
 //!   exponential cones only (a D-optimal-design SOCP), with a certificate from concavity.
-//! - [`nbv`]: score = gain − w_c·P_max(path) − w_p·path cost; the best reachable candidate
-//!   is the goal, the PRM gives the path; [`nbv::NbvPlanner`] is the embeddable object a
+//! - [`nbv`]: score = gain − w_c·P_max(path) − w_p·path cost; the stage-B shortlist is
+//!   ranked ahead of the stage-A-only rest; the best reachable candidate is the goal, the
+//!   PRM gives the path; [`nbv::NbvPlanner`] is the embeddable object a
 //!   host calls every cycle (odometry and detections in, velocity command and ranked
 //!   viewpoints out).
 //! - [`pursuit`]: regulated pure pursuit (arc-length look-ahead, κ = 2 sin α / L, speed

@@ -1,7 +1,11 @@
 //! The next-best-view decision and the embeddable planner.
 //!
 //! **Score** of a candidate = `w_info·(observed + composed + explore)` − `w_collision·P_max`
-//! − `w_path·cost`, with the gain terms of [`crate::gain`], P_max the worst collision
+//! − `w_path·cost`, with the gain terms of [`crate::gain`] from its two-stage scorer: stage
+//! A (the view-geometry surrogate) for every candidate, then stage B (the fast
+//! single-triplet estimator) for the `gain.rescore_top` best by stage A. The re-scored
+//! shortlist is ranked by its stage-B scores ahead of the rest (ranked by stage A);
+//! `gain.stage` of each ranked candidate says which stage scored it. P_max the worst collision
 //! probability along its PRM path ([`crate::focused`]: pose covariance predicted along the
 //! path with the odometry noise and the range–bearing measurements of visible landmarks,
 //! whose own covariance is added to the measurement noise; nearest obstacle point from the
@@ -23,7 +27,7 @@ use crate::candidates::{
 use crate::error::PlannerError;
 use crate::focused::{CollisionModel, NearestObstacle, collision_probability};
 use crate::gain::{
-    GainContext, GainParams, GainTerms, LandmarkGauss, TripletMap, belief_landmarks,
+    GainContext, GainParams, GainStage, GainTerms, LandmarkGauss, TripletMap, belief_landmarks,
 };
 use crate::geom::{Pose2, dist, wrap_angle};
 use crate::pursuit::{Clearance, PurePursuit, PursuitCommand, PursuitParams, PursuitStatus};
@@ -281,12 +285,31 @@ pub fn decide(
             })
         })
         .collect::<Result<Vec<_>, _>>()?;
-    let order = |a: &ScoredCandidate, b: &ScoredCandidate| {
+    let by_score = |a: &ScoredCandidate, b: &ScoredCandidate| {
         b.score
             .total_cmp(&a.score)
             .then(a.pose.x.total_cmp(&b.pose.x))
             .then(a.pose.y.total_cmp(&b.pose.y))
     };
+    scored.sort_by(by_score);
+    // Stage B: the best `rescore_top` by stage A are re-scored with the single-triplet
+    // estimator; they form the shortlist and stay ahead of the stage-A-only rest.
+    let k = params.gain.rescore_top.min(scored.len());
+    if k > 0 {
+        let requests: Vec<([f64; 3], &[u32])> = scored[..k]
+            .iter()
+            .map(|s| ([s.pose.x, s.pose.y, s.pose.theta], s.visible.as_slice()))
+            .collect();
+        let terms = gctx.rescore(&requests);
+        for (s, mut g) in scored[..k].iter_mut().zip(terms) {
+            g.explore = s.gain.explore;
+            s.gain = g;
+            s.score = params.info_weight * s.gain.total() - params.path_weight * s.path_cost;
+        }
+    }
+    let tier = |s: &ScoredCandidate| u8::from(s.gain.stage != GainStage::Estimator);
+    let order =
+        |a: &ScoredCandidate, b: &ScoredCandidate| tier(a).cmp(&tier(b)).then(by_score(a, b));
     scored.sort_by(order);
     // Lazy collision evaluation of the best few.
     let top = params.collision_top.max(1).min(scored.len());
