@@ -1,7 +1,10 @@
-//! `qexplore bench nbv`: wall time of one next-best-view decision at several map sizes.
+//! `qexplore bench nbv`: wall time of one next-best-view decision at several map sizes
+//! (two-stage gain: surrogate for all candidates, the fast single-triplet estimator for the
+//! `gain.rescore_top` shortlist; `--params` can change K, M, S).
 
 use super::{CliError, CliResult, emit_json};
 use planner::Pose2;
+use planner::gain::GainStage;
 use planner::nbv::{NbvParams, PlanContext, decide};
 use planner::scenario::{Scenario, random_scenario, scenario_from};
 use serde::Serialize;
@@ -37,6 +40,12 @@ struct Row {
     ms_max: f64,
     goal: [f64; 2],
     goal_score: f64,
+    /// Which stage of the two-stage gain scored the goal (`estimator` or `surrogate`).
+    goal_stage: GainStage,
+    /// Triplets of the goal whose posterior came from the single-triplet estimator.
+    goal_triplets_estimated: usize,
+    /// Candidates re-scored with the estimator (stage B shortlist size).
+    rescored: usize,
 }
 
 #[derive(Serialize)]
@@ -85,6 +94,9 @@ fn time_row(sc: &Scenario, repeats: usize, params: &NbvParams) -> Result<Row, Cl
         ms_max: *times.last().unwrap_or(&0.0),
         goal: first.goal.pose.xy(),
         goal_score: first.goal.score,
+        goal_stage: first.goal.gain.stage,
+        goal_triplets_estimated: first.goal.gain.triplets_estimated,
+        rescored: params.gain.rescore_top.min(first.reachable),
     })
 }
 
