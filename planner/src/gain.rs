@@ -203,7 +203,7 @@ impl Default for GainParams {
             rescore_top: 16,
             rescore_triplets: 4,
             rescore_samples: 3,
-            rescore_max_views: 8,
+            rescore_max_views: 4,
             heading_sigma: 3f64.to_radians(),
             estimator: EstimatorParams::default(),
         }
@@ -848,119 +848,91 @@ impl<'a> GainContext<'a> {
     }
 
     fn estimator_idx(&self, ix: [usize; 3], q: [f64; 3]) -> (f64, f64, usize) {
+        self.extend_prefixes(&self.prefixes(ix), q)
+    }
+
+    /// The candidate-independent part of stage B for one triplet: for each draw, the
+    /// landmarks drawn from the belief and the estimator fed the (thinned) recorded views,
+    /// and the seed of the candidate view's noise. Views the estimator rejects are skipped, as a
+    /// host map skips them. O(S·V) estimator steps.
+    fn prefixes(&self, ix: [usize; 3]) -> TripletPrefix {
+        use rand_distr::Distribution as _;
         let p = self.params;
         let t = tri(self.n, ix[0], ix[1], ix[2]);
         let rec = self.rec[t];
-        let host = rec.and_then(|r| r.isc);
         let all: &[[f64; 2]] = rec.map(|r| r.views.as_slice()).unwrap_or(&[]);
         let views = thin_views(all, p.rescore_max_views.max(1));
-        let noise = Noise {
-            azimuth: p.azimuth_sigma,
-            heading: p.heading_sigma,
-        };
+        let noise = self.noise();
         let key = [self.ids[ix[0]], self.ids[ix[1]], self.ids[ix[2]]];
         let base = key.iter().fold(mix_seed(p.seed, 0x00B5_7A6E), |h, &id| {
             mix_seed(h, id as u64)
         });
-        let (mut pre, mut post, mut failed) = (0.0, 0.0, 0usize);
-        for s in 0..p.rescore_samples.max(1) {
-            let seed = mix_seed(base, s as u64);
-            let mut rng = ChaCha8Rng::seed_from_u64(seed);
-            let mut draw = |gs: &LandmarkGauss| {
-                let z0: f64 = StandardNormal.sample(&mut rng);
-                let z1: f64 = StandardNormal.sample(&mut rng);
-                gs.sample(z0, z1)
-            };
-            let [a, b, c] = [
-                draw(&self.gauss[ix[0]]),
-                draw(&self.gauss[ix[1]]),
-                draw(&self.gauss[ix[2]]),
-            ];
-            let centre = [(a[0] + b[0] + c[0]) / 3.0, (a[1] + b[1] + c[1]) / 3.0];
-            // Recorded views keep positions only; the estimator's measurements are all
-            // relative to the camera axis, so its direction is a gauge: face the triplet.
-            let mut poses: Vec<[f64; 3]> = views
-                .iter()
-                .map(|v| [v[0], v[1], (centre[1] - v[1]).atan2(centre[0] - v[0])])
-                .collect();
-            poses.push(q);
-            let (b0, a0, f) = self.run_estimator([a, b, c], &poses, noise, seed, &mut rng);
-            pre += b0;
-            post += a0;
-            failed += f;
+        let draws = (0..p.rescore_samples.max(1))
+            .map(|s| {
+                let seed = mix_seed(base, s as u64);
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                let mut draw = |gs: &LandmarkGauss| {
+                    let z0: f64 = StandardNormal.sample(&mut rng);
+                    let z1: f64 = StandardNormal.sample(&mut rng);
+                    gs.sample(z0, z1)
+                };
+                let lm = [
+                    draw(&self.gauss[ix[0]]),
+                    draw(&self.gauss[ix[1]]),
+                    draw(&self.gauss[ix[2]]),
+                ];
+                let centre = [
+                    (lm[0][0] + lm[1][0] + lm[2][0]) / 3.0,
+                    (lm[0][1] + lm[1][1] + lm[2][1]) / 3.0,
+                ];
+                // Recorded views keep positions only; the estimator's measurements are all
+                // relative to the camera axis, so its direction is a gauge: face the triplet.
+                let mut d = DrawPrefix {
+                    lm,
+                    est: TripletEstimator::new(Method::Fast, noise, p.estimator, mix_seed(seed, 1))
+                        .ok(),
+                    last: None,
+                    failed: 0,
+                    seed: mix_seed(seed, 2),
+                };
+                for v in &views {
+                    let pose = [v[0], v[1], (centre[1] - v[1]).atan2(centre[0] - v[0])];
+                    if !d.feed(pose, noise, &mut rng) {
+                        d.failed += 1;
+                    }
+                }
+                d
+            })
+            .collect();
+        TripletPrefix {
+            host: rec.and_then(|r| r.isc),
+            draws,
         }
-        let k = p.rescore_samples.max(1) as f64;
-        let present = host.unwrap_or(pre / k);
-        (present, post / k, failed)
     }
 
-    /// Feed simulated views from `poses` (the last is the candidate's) to a fast estimator
-    /// the way a host map does: the heading of each move is attached to the previous
-    /// accepted view, and a view the estimator rejects (degenerate or inconsistent
-    /// geometry) is skipped, leaving it unchanged. Returns (ISC before the candidate's view,
-    /// ISC after it, rejected views). O(V) estimator steps.
-    fn run_estimator(
-        &self,
-        lm: [[f64; 2]; 3],
-        poses: &[[f64; 3]],
-        noise: Noise,
-        seed: u64,
-        rng: &mut ChaCha8Rng,
-    ) -> (f64, f64, usize) {
-        use rand_distr::Distribution as _;
-        let Ok(mut est) = TripletEstimator::new(
-            Method::Fast,
-            noise,
-            self.params.estimator,
-            mix_seed(seed, 1),
-        ) else {
-            return (0.0, 0.0, poses.len());
-        };
-        let mut failed = 0;
-        let mut last: Option<[f64; 3]> = None;
-        let mut before = 0.0;
-        let m = poses.len().saturating_sub(1);
-        for (i, pose) in poses.iter().enumerate() {
-            if i == m {
-                before = if last.is_some() {
-                    est.distribution().isc()
-                } else {
-                    0.0
-                };
-            }
-            let view = simulate_views(lm[0], lm[1], lm[2], &[*pose], noise, &mut *rng)
-                .ok()
-                .and_then(|v| v.first().copied());
-            let nz: f64 = StandardNormal.sample(&mut *rng);
-            let Some(view) = view else {
-                failed += 1;
-                continue;
-            };
-            let mut trial = est.clone();
-            if let Some(lp) = last {
-                let h = (pose[1] - lp[1]).atan2(pose[0] - lp[0]) - lp[2] + noise.heading * nz;
-                if trial
-                    .set_last_heading(qmap::estimate::wrap_angle(h))
-                    .is_err()
-                {
-                    failed += 1;
-                    continue;
-                }
-            }
-            match trial.add_view(view) {
-                Ok(_) => {
-                    est = trial;
-                    last = Some(*pose);
-                }
-                Err(_) => failed += 1,
-            }
+    /// Extend each draw's prefix by the view from `q`: (present ISC, mean ISC after the
+    /// view, rejected views). O(S) estimator steps (plus a clone of each prefix).
+    fn extend_prefixes(&self, pre: &TripletPrefix, q: [f64; 3]) -> (f64, f64, usize) {
+        let noise = self.noise();
+        let (mut before, mut after, mut failed) = (0.0, 0.0, 0usize);
+        for d in &pre.draws {
+            let b0 = d.isc();
+            let mut e = d.clone();
+            let mut rng = ChaCha8Rng::seed_from_u64(d.seed);
+            let accepted = e.feed(q, noise, &mut rng);
+            before += b0;
+            after += if accepted { e.isc() } else { b0 };
+            failed += d.failed + usize::from(!accepted);
         }
-        let after = if last.is_some() {
-            est.distribution().isc()
-        } else {
-            0.0
-        };
-        (before, after, failed)
+        let k = pre.draws.len().max(1) as f64;
+        (pre.host.unwrap_or(before / k), after / k, failed)
+    }
+
+    fn noise(&self) -> Noise {
+        Noise {
+            azimuth: self.params.azimuth_sigma,
+            heading: self.params.heading_sigma,
+        }
     }
 
     /// Stage B of the two-stage scorer for a batch of candidates, each given as its camera
@@ -969,8 +941,10 @@ impl<'a> GainContext<'a> {
     /// level, then key; saturated ones skipped) get their expected posterior from
     /// [`GainContext::estimator_posterior`]; the rest keep the stage-A posterior. Observed
     /// gain = Σ max(0, posterior − present); the composed gain is recomputed from the
-    /// stage-B posteriors. All (candidate, triplet) jobs run in parallel (rayon) and are
-    /// collected in order, so the result is deterministic. O(K·M·S·V) estimator steps.
+    /// stage-B posteriors. The recorded views of each distinct triplet are fed to the
+    /// estimators once (they do not depend on the candidate); then all (candidate, triplet)
+    /// jobs add their view in parallel (rayon) and are collected in order, so the result is
+    /// deterministic. O(U·S·V + K·M·S) estimator steps for U distinct triplets.
     pub fn rescore(&self, candidates: &[([f64; 3], &[u32])]) -> Vec<GainTerms> {
         use rayon::prelude::*;
         let seen: Vec<Vec<SeenTriplet>> = candidates
@@ -990,9 +964,22 @@ impl<'a> GainContext<'a> {
             order.truncate(self.params.rescore_triplets);
             jobs.extend(order.into_iter().map(|k| (ci, k)));
         }
+        // The recorded-view part is candidate-independent (common random numbers): feed it
+        // once per triplet, then extend a copy by each candidate's view.
+        let mut uniq: Vec<(usize, [usize; 3])> = jobs
+            .iter()
+            .map(|&(ci, k)| (seen[ci][k].t, seen[ci][k].ix))
+            .collect();
+        uniq.sort_unstable_by_key(|u| u.0);
+        uniq.dedup_by_key(|u| u.0);
+        let prefixes: Vec<TripletPrefix> = uniq.par_iter().map(|u| self.prefixes(u.1)).collect();
         let results: Vec<(f64, f64, usize)> = jobs
             .par_iter()
-            .map(|&(ci, k)| self.estimator_idx(seen[ci][k].ix, candidates[ci].0))
+            .map(|&(ci, k)| {
+                let t = seen[ci][k].t;
+                let at = uniq.partition_point(|u| u.0 < t);
+                self.extend_prefixes(&prefixes[at], candidates[ci].0)
+            })
             .collect();
         let mut stage_b: Vec<Vec<Option<(f64, f64, usize)>>> =
             seen.iter().map(|st| vec![None; st.len()]).collect();
@@ -1026,6 +1013,77 @@ impl<'a> GainContext<'a> {
                 terms
             })
             .collect()
+    }
+}
+
+/// Stage-B state of one triplet before the candidate's view: one prefix per draw.
+#[derive(Clone)]
+struct TripletPrefix {
+    /// Host-supplied present ISC.
+    host: Option<f64>,
+    /// Per draw.
+    draws: Vec<DrawPrefix>,
+}
+
+/// One draw of stage B: landmarks, the estimator after the accepted recorded views, the
+/// last accepted camera pose, rejected views and the seed of the candidate view's noise.
+#[derive(Clone)]
+struct DrawPrefix {
+    lm: [[f64; 2]; 3],
+    est: Option<TripletEstimator>,
+    last: Option<[f64; 3]>,
+    failed: usize,
+    /// Seed of the candidate view's noise (the same for every candidate).
+    seed: u64,
+}
+
+impl DrawPrefix {
+    /// ISC of the estimate so far (0 before any accepted view).
+    fn isc(&self) -> f64 {
+        match (&self.est, self.last) {
+            (Some(e), Some(_)) => e.distribution().isc(),
+            _ => 0.0,
+        }
+    }
+
+    /// Simulate the view from `pose` (and the heading of the move from the last accepted
+    /// pose) and feed it; a rejected view leaves the estimator unchanged. Returns whether
+    /// it was accepted. One estimator step.
+    fn feed(&mut self, pose: [f64; 3], noise: Noise, rng: &mut ChaCha8Rng) -> bool {
+        use rand_distr::Distribution as _;
+        let Some(est) = &self.est else {
+            return false;
+        };
+        let view = simulate_views(
+            self.lm[0],
+            self.lm[1],
+            self.lm[2],
+            &[pose],
+            noise,
+            &mut *rng,
+        )
+        .ok()
+        .and_then(|v| v.first().copied());
+        let nz: f64 = StandardNormal.sample(&mut *rng);
+        let Some(view) = view else {
+            return false;
+        };
+        let mut trial = est.clone();
+        if let Some(lp) = self.last {
+            let h = (pose[1] - lp[1]).atan2(pose[0] - lp[0]) - lp[2] + noise.heading * nz;
+            if trial
+                .set_last_heading(qmap::estimate::wrap_angle(h))
+                .is_err()
+            {
+                return false;
+            }
+        }
+        if trial.add_view(view).is_err() {
+            return false;
+        }
+        self.est = Some(trial);
+        self.last = Some(pose);
+        true
     }
 }
 

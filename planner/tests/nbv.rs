@@ -1,8 +1,10 @@
 //! The embeddable planner in a closed loop with a hand-written robot (no simulator crate).
 
 use nalgebra::Matrix3;
+use planner::PlannerError;
 use planner::Pose2;
 use planner::belief::{Observation, Odometry};
+use planner::candidates::{CandidateParams, Frontier};
 use planner::geom::wrap_angle;
 use planner::nbv::{CycleInput, NbvPlanner, PlannerParams};
 use planner::pursuit::unicycle_step;
@@ -39,11 +41,23 @@ fn closed_loop_plans_drives_and_records_views() {
         PlannerParams::default(),
     )
     .unwrap();
+    // The host's frontier: the unexplored east side (cleared once the robot is near it).
+    let frontier = [8.0, 4.0];
+    p.set_frontiers(vec![Frontier {
+        position: frontier,
+        size: 2.0,
+    }])
+    .unwrap();
+    let mut frontier_open = true;
     let mut truth = start;
     let mut odo = None;
     let mut replans = 0;
     let mut moved = 0.0;
     for _ in 0..400 {
+        if frontier_open && (truth.x - frontier[0]).hypot(truth.y - frontier[1]) < 1.5 {
+            p.set_frontiers(Vec::new()).unwrap();
+            frontier_open = false;
+        }
         let obs = sense(truth, &landmarks);
         let out = p
             .cycle(CycleInput {
@@ -77,7 +91,19 @@ fn closed_loop_plans_drives_and_records_views() {
         });
         truth = next;
     }
-    assert!(replans >= 2, "replans {replans}");
+    // Either it replanned on arrival, or its first trip already gave every triplet the
+    // views candidates are generated for (then no candidate is left and it stops).
+    let complete = p
+        .triplets()
+        .records
+        .values()
+        .all(|r| r.views.len() >= CandidateParams::default().views_wanted);
+    assert!(
+        replans >= 2
+            || (complete && matches!(p.last_failure(), Some(PlannerError::NoCandidate(_)))),
+        "replans {replans}, failure {:?}",
+        p.last_failure()
+    );
     assert!(moved > 1.0, "moved {moved}");
     assert_eq!(p.belief().landmark_count(), 5);
     assert!(p.triplets().records.values().any(|r| r.views.len() >= 2));
