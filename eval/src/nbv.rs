@@ -96,6 +96,10 @@ impl Policy for NbvPolicy {
         };
         let d = match decide(&pc, ctx.prm, &params) {
             Ok(d) => d,
+            Err(e @ planner::PlannerError::NothingToExplore) => {
+                self.stop = format!("exploration complete ({e})");
+                return Ok(None);
+            }
             Err(planner::PlannerError::NoCandidate(m)) => {
                 self.stop = format!("no reachable candidate ({m})");
                 return Ok(None);

@@ -31,6 +31,12 @@ pub enum PlannerError {
     /// No reachable candidate viewpoint exists.
     #[error("no reachable candidate viewpoint: {0}")]
     NoCandidate(String),
+    /// No candidate viewpoint was generated at all: every known triplet already has the
+    /// views candidates are generated for, and no frontier remains. Exploration is complete.
+    #[error(
+        "nothing left to explore: no candidate viewpoint generated (every known triplet has its views, no frontier remains)"
+    )]
+    NothingToExplore,
     /// A failure reported by the topological graph / PRM layer.
     #[error("topological layer: {0}")]
     Topo(String),

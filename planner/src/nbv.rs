@@ -239,6 +239,9 @@ pub fn decide(
         &params.candidates,
     );
     let n_generated = cands.len();
+    if n_generated == 0 {
+        return Err(PlannerError::NothingToExplore);
+    }
     let cost_map = prm
         .cost_map(&checker, Point::new(robot.x, robot.y))
         .map_err(|e| PlannerError::Topo(e.to_string()))?;
@@ -629,6 +632,11 @@ impl NbvPlanner {
                         self.done = true;
                         self.pursuit.clear();
                     }
+                }
+                Err(PlannerError::NothingToExplore) => {
+                    self.failed = None;
+                    self.done = true;
+                    self.pursuit.clear();
                 }
                 Err(e) => {
                     self.failed = Some(e);

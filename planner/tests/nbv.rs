@@ -1,7 +1,6 @@
 //! The embeddable planner in a closed loop with a hand-written robot (no simulator crate).
 
 use nalgebra::Matrix3;
-use planner::PlannerError;
 use planner::Pose2;
 use planner::belief::{Observation, Odometry};
 use planner::candidates::{CandidateParams, Frontier};
@@ -92,15 +91,14 @@ fn closed_loop_plans_drives_and_records_views() {
         truth = next;
     }
     // Either it replanned on arrival, or its first trip already gave every triplet the
-    // views candidates are generated for (then no candidate is left and it stops).
+    // views candidates are generated for (then no candidate is left and it reports done).
     let complete = p
         .triplets()
         .records
         .values()
         .all(|r| r.views.len() >= CandidateParams::default().views_wanted);
     assert!(
-        replans >= 2
-            || (complete && matches!(p.last_failure(), Some(PlannerError::NoCandidate(_)))),
+        replans >= 2 || (complete && p.is_done() && p.last_failure().is_none()),
         "replans {replans}, failure {:?}",
         p.last_failure()
     );
@@ -209,4 +207,36 @@ fn decision_marks_the_stage_of_each_ranked_candidate() {
             .iter()
             .all(|c| c.gain.stage == GainStage::Surrogate)
     );
+}
+
+#[test]
+fn nothing_to_explore_is_done_not_a_failure() {
+    // No landmark in sight and no frontier: no candidate can be generated, so the
+    // planner reports exploration complete instead of a planning failure.
+    let mut p = NbvPlanner::new(
+        Pose2::new(0.0, 0.0, 0.0),
+        Matrix3::identity() * 1e-4,
+        [-5.0, -5.0, 5.0, 5.0],
+        PlannerParams::default(),
+    )
+    .unwrap();
+    let out = p
+        .cycle(CycleInput {
+            odometry: None,
+            observations: &[],
+            host_pose: None,
+            dt: 0.1,
+        })
+        .unwrap();
+    assert!(out.done, "planner should report done");
+    assert!(p.is_done());
+    assert!(p.last_failure().is_none(), "{:?}", p.last_failure());
+    assert_eq!(out.command.v, 0.0);
+    // With a frontier it is not done any more.
+    p.set_frontiers(vec![Frontier {
+        position: [3.0, 0.0],
+        size: 2.0,
+    }])
+    .unwrap();
+    assert!(!p.is_done());
 }
