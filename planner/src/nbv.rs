@@ -77,7 +77,7 @@ impl Default for NbvParams {
             candidates: CandidateParams::default(),
             gain: GainParams::default(),
             info_weight: 1.0,
-            explore_weight: 0.3,
+            explore_weight: 2.0,
             collision_weight: 5.0,
             path_weight: 0.05,
             collision_model: CollisionModel::HalfPlane,
