@@ -45,3 +45,20 @@ impl Path {
 pub fn polyline_length(points: &[Point]) -> f64 {
     points.windows(2).map(|w| (w[1] - w[0]).norm()).sum()
 }
+
+/// Entry of a min-heap keyed by cost (ties broken by the lower node index), for the
+/// Dijkstra / A* searches of the PRM and the visibility graph: `BinaryHeap` is a max-heap,
+/// so the order is reversed.
+#[derive(PartialEq)]
+pub(crate) struct Item(pub(crate) f64, pub(crate) u32);
+impl Eq for Item {}
+impl PartialOrd for Item {
+    fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Item {
+    fn cmp(&self, o: &Self) -> std::cmp::Ordering {
+        o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
+    }
+}

@@ -43,7 +43,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::collision::{Point, ValidityChecker};
 use crate::error::TopoError;
-use crate::path::{Path, polyline_length};
+use crate::path::{Item, Path, polyline_length};
 
 /// How new roadmap nodes are connected to their neighbours.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -320,20 +320,6 @@ impl Grid {
 
 fn cmp_pair(a: &(f64, u32), b: &(f64, u32)) -> Ordering {
     a.0.total_cmp(&b.0).then(a.1.cmp(&b.1))
-}
-
-#[derive(PartialEq)]
-struct Item(f64, u32);
-impl Eq for Item {}
-impl PartialOrd for Item {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Item {
-    fn cmp(&self, o: &Self) -> Ordering {
-        o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
-    }
 }
 
 /// A persistent probabilistic roadmap. See the module documentation.

@@ -19,7 +19,6 @@
 //! (parallel with rayon); a query is `O(N)` checks to join start and goal plus
 //! `O(E log N)` A*.
 
-use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
 use rayon::prelude::*;
@@ -27,7 +26,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::collision::{Obstacle, ObstacleSet, Point, Vector};
 use crate::error::TopoError;
-use crate::path::Path;
+use crate::path::{Item, Path};
 
 /// Parameters of the visibility graph.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -122,20 +121,6 @@ fn ring_nodes(ring: &[Point], big_r: f64, step: f64, out: &mut Vec<Node>) {
         }
         let n1 = Vector::new(e1.y, -e1.x);
         arc_nodes(v, big_r, n1.y.atan2(n1.x), turn, step, out);
-    }
-}
-
-#[derive(PartialEq)]
-struct Item(f64, u32);
-impl Eq for Item {}
-impl PartialOrd for Item {
-    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
-        Some(self.cmp(o))
-    }
-}
-impl Ord for Item {
-    fn cmp(&self, o: &Self) -> Ordering {
-        o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
     }
 }
 
