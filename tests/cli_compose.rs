@@ -1,7 +1,7 @@
 //! CLI tests of `compose-table`, `propagate` and `bench propagation`.
 #![allow(clippy::needless_range_loop)]
 
-use crate::common::{json, run};
+use crate::common::{json, run, run_ok};
 use std::io::Write;
 
 fn write_tmp(text: &str) -> tempfile::NamedTempFile {
@@ -18,13 +18,7 @@ fn peaked(k: usize) -> Vec<f64> {
 
 #[test]
 fn compose_table_default_is_a_stochastic_tensor() {
-    let out = run(&["compose-table"], "");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v = json(&out);
+    let v = run_ok(&["compose-table"], "");
     assert_eq!(v["box"], serde_json::json!([-2.0, 2.0, -2.0, 3.0]));
     let t = v["table"].as_array().unwrap();
     assert_eq!(t.len(), 20);
@@ -198,13 +192,7 @@ fn bench_propagation_reports_every_method() {
         "--max-exact-nodes",
         "12",
     ];
-    let out = run(&args, "");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v = json(&out);
+    let v = run_ok(&args, "");
     for m in ["greedy", "bp"] {
         let s = &v["methods"][m];
         assert_eq!(s["kl"].as_array().unwrap().len(), 3);

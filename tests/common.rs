@@ -37,3 +37,15 @@ pub fn json(out: &Output) -> serde_json::Value {
         )
     })
 }
+
+/// Run `qexplore args...`, assert it succeeded (showing stderr if not), and parse stdout
+/// as one JSON document.
+pub fn run_ok(args: &[&str], stdin: &str) -> serde_json::Value {
+    let out = run(args, stdin);
+    assert!(
+        out.status.success(),
+        "qexplore {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    json(&out)
+}
