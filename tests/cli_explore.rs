@@ -73,6 +73,27 @@ fn explore_bad_input_exits_2_and_writes_nothing() {
     assert_exit2(&["explore", "--max-steps", "0", "--out", o], "--max-steps");
     assert_exit2(&["explore", "--policy", "greedy", "--out", o], "--policy");
     assert_exit2(&["explore", "--map", "grid", "--out", o], "--map");
+    // --params: unreadable, malformed, an unknown method, an out-of-range value.
+    assert_exit2(
+        &["explore", "--params", missing.to_str().unwrap(), "--out", o],
+        "cannot read",
+    );
+    assert_exit2(
+        &["explore", "--params", bad.to_str().unwrap(), "--out", o],
+        "--params",
+    );
+    let p1 = tmp.path().join("p1.json");
+    std::fs::write(&p1, r#"{"qualmap": {"method": "magic"}}"#).unwrap();
+    assert_exit2(
+        &["explore", "--params", p1.to_str().unwrap(), "--out", o],
+        "--params",
+    );
+    let p2 = tmp.path().join("p2.json");
+    std::fs::write(&p2, r#"{"keyframe_distance": -1.0}"#).unwrap();
+    assert_exit2(
+        &["explore", "--params", p2.to_str().unwrap(), "--out", o],
+        "keyframe_distance",
+    );
     // Nothing was created for any of these.
     assert!(!out.exists(), "{:?}", files_in(&out));
     // An --out below a regular file cannot be created.

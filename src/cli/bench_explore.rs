@@ -8,10 +8,10 @@
 use std::path::PathBuf;
 use std::time::Instant;
 
-use super::explore::{load_world, parse_policy, prepare_out_dir, write_outputs};
+use super::explore::{load_params, load_world, parse_policy, prepare_out_dir, write_outputs};
 use super::{CliError, CliResult, emit_json};
 use eval::bench::{BenchRun, isc_ratio_at_equal_length, mean_curves, median, run_bench};
-use eval::explore::{ExploreParams, PolicyKind};
+use eval::explore::PolicyKind;
 use eval::plot::bench_svg;
 use eval::world::World;
 use serde::Serialize;
@@ -31,6 +31,10 @@ pub struct Args {
     /// Budget of planning decisions per run.
     #[arg(long)]
     pub max_steps: Option<usize>,
+    /// JSON file of exploration parameters (`eval::explore::ExploreParams`; missing
+    /// fields keep their defaults; the other flags override it).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
     /// Output directory of the table and the plot.
     #[arg(long, default_value = "qexplore-out/bench")]
     pub out: PathBuf,
@@ -122,7 +126,7 @@ pub fn run(args: Args) -> CliResult {
     if args.seeds == 0 {
         return Err(CliError::bad("--seeds: must be at least 1"));
     }
-    let mut params = ExploreParams::default();
+    let mut params = load_params(args.params.as_deref())?;
     if let Some(m) = args.max_steps {
         if m == 0 {
             return Err(CliError::bad("--max-steps: must be at least 1"));

@@ -8,7 +8,7 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use super::{CliError, CliResult, emit_json};
+use super::{CliError, CliResult, emit_json, parse_json, read_file};
 use eval::explore::{ExploreParams, PolicyKind, Progress, run_exploration};
 use eval::plot::{MapPlot, landmark_knowledge, map_png, map_svg};
 use eval::record::RunRecord;
@@ -34,6 +34,10 @@ pub struct Args {
     /// Output directory.
     #[arg(long, default_value = "qexplore-out")]
     pub out: PathBuf,
+    /// JSON file of exploration parameters (`eval::explore::ExploreParams`; missing
+    /// fields keep their defaults; the other flags override it).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
     /// Known obstacle map: `surfaces` (scan segments) or `tfg` (topological feature graph).
     #[arg(long, default_value = "surfaces")]
     pub map: String,
@@ -45,6 +49,20 @@ pub fn load_world(spec: Option<&str>) -> Result<World, CliError> {
         None => Ok(World::default_world()),
         Some(s) => World::load(s).map_err(|e| CliError::bad(format!("--world {s}: {e}"))),
     }
+}
+
+/// Exploration parameters from `--params FILE` (JSON of [`ExploreParams`], missing fields
+/// default), validated; the defaults without a file. Exit 2 naming the fault.
+pub fn load_params(path: Option<&Path>) -> Result<ExploreParams, CliError> {
+    let Some(p) = path else {
+        return Ok(ExploreParams::default());
+    };
+    let text = read_file(p)?;
+    let params: ExploreParams = parse_json(&text, &format!("--params {}", p.display()))?;
+    params
+        .validate()
+        .map_err(|e| CliError::bad(format!("--params {}: {e}", p.display())))?;
+    Ok(params)
 }
 
 /// Parse a policy name (exit 2 when unknown).
@@ -182,7 +200,7 @@ pub fn summary(rec: &RunRecord, n_landmarks: usize, out: &Path) -> String {
 pub fn run(args: Args) -> CliResult {
     let world = load_world(args.world.as_deref())?;
     let policy = parse_policy(&args.policy)?;
-    let mut params = ExploreParams::default();
+    let mut params = load_params(args.params.as_deref())?;
     if let Some(m) = args.max_steps {
         if m == 0 {
             return Err(CliError::bad("--max-steps: must be at least 1"));
