@@ -3,12 +3,25 @@
 //! seen together, on a `qmap::graph::TripletGraph`.
 //!
 //! **Views.** A keyframe is the robot's pose estimate and the azimuths of every landmark
-//! the camera saw there. A canonical triplet `[a, b, c]` (`a < b < c`, AB:C) gets a view
-//! at every keyframe that sees all three; when its next view arrives, the heading of the
-//! previous one is set to the direction of the move between the two keyframe poses, in
-//! the earlier pose's camera frame (`atan2` of the later position in that frame). Each
-//! triplet keeps at most `max_views` views (later ones are ignored once it has them)
-//! and only takes a view whose pose is at least `min_baseline` from its previous one.
+//! the camera saw there. A canonical triplet `[a, b, c]` (`a < b < c`, AB:C) pools the
+//! keyframes that see all three, keeping one only if its pose is at least `min_baseline`
+//! from every pooled pose (a covering of the places it was seen from, at most
+//! `qmap::estimate::MAX_VIEWS`). The estimate uses up to `max_views` of them chosen by
+//! farthest-point sampling (the first pooled view, then repeatedly the one farthest from
+//! those chosen), in the order they were taken: spread-out views triangulate C far better
+//! than the first few along the path. The heading of each chosen view is the direction
+//! to the next chosen pose in its camera frame (`atan2` of the later position in the
+//! earlier pose's frame).
+//!
+//! **Estimator.** With `refine` on (the default) and at least three chosen views, the
+//! triplet is solved jointly by `qmap::refine` (Levenberg–Marquardt over all camera poses
+//! and C in the AB frame, from the bearings and headings only; the pose estimates just
+//! start the solver) and its Laplace posterior gives the state distribution. Where the
+//! refinement refuses (rays too parallel to start, contradictory views) — and always with
+//! `refine` off — the chain estimator `method` of `qmap::estimate` runs on the same views.
+//! A triplet is re-estimated only when its chosen views change; the triplets touched by
+//! one keyframe are estimated in parallel (each with its own seed, so the result does not
+//! depend on the thread count).
 //!
 //! **Composition.** Every landmark seen gets its canonical triplet nodes in the graph;
 //! observed triplets carry their estimate; the graph's automatic composition factors
@@ -19,8 +32,10 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 use qmap::dist::Dist;
-use qmap::estimate::{EstimatorParams, Method as EstMethod, Noise, TripletEstimator, View};
+use qmap::estimate::{EstimatorParams, Method as EstMethod, Noise, View, estimate};
 use qmap::graph::{GraphParams, Method as PropMethod, TripletGraph, TripletId};
+use qmap::refine::{RefineParams, refine_triplet};
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::error::EvalError;
@@ -31,15 +46,19 @@ use crate::sim::wrap_angle;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct QualMapParams {
-    /// Single-triplet method used live.
+    /// Single-triplet chain method used live when `refine` is off or refuses.
     pub method: EstMethod,
+    /// Solve each triplet jointly with `qmap::refine` (Laplace posterior).
+    pub refine: bool,
+    /// Parameters of the joint refinement.
+    pub refine_params: RefineParams,
     /// Azimuth noise assumed by the estimator (degrees).
     pub azimuth_noise_deg: f64,
     /// Heading noise assumed by the estimator (degrees).
     pub heading_noise_deg: f64,
-    /// Views kept per triplet at most.
+    /// Views one estimate uses at most (farthest-point sample of the pooled views).
     pub max_views: usize,
-    /// Minimum distance between a triplet's consecutive view poses (m).
+    /// Minimum distance from a new view's pose to every pooled view of the triplet (m).
     pub min_baseline: f64,
     /// Views a triplet needs before its estimate counts as observed (three views
     /// determine C; fewer leave a one-parameter family).
@@ -54,6 +73,8 @@ impl Default for QualMapParams {
     fn default() -> Self {
         QualMapParams {
             method: EstMethod::Fast,
+            refine: true,
+            refine_params: RefineParams::default(),
             azimuth_noise_deg: 1.0,
             heading_noise_deg: 3.0,
             max_views: 12,
@@ -65,11 +86,75 @@ impl Default for QualMapParams {
     }
 }
 
+/// One estimation job: the triplet, its chosen views, their pose estimates, its seed.
+type Job = (TripletId, Vec<View>, Vec<[f64; 3]>, u64);
+
+/// One pooled view of a triplet: the keyframe pose estimate and the three azimuths.
+#[derive(Debug, Clone, Copy)]
+struct Pooled {
+    pose: [f64; 3],
+    az: [f64; 3],
+}
+
 #[derive(Debug, Clone)]
 struct TripletTrack {
-    est: TripletEstimator,
-    last_pose: [f64; 3],
-    views: usize,
+    pool: Vec<Pooled>,
+    /// Pool indices of the views behind the current estimate.
+    chosen: Vec<usize>,
+    seed: u64,
+}
+
+/// Farthest-point sample of at most `k` pool entries (first entry first), returned in
+/// pool order. `O(k · n)`.
+fn farthest_points(pool: &[Pooled], k: usize) -> Vec<usize> {
+    if pool.is_empty() || k == 0 {
+        return Vec::new();
+    }
+    let d2 =
+        |a: &Pooled, b: &Pooled| (a.pose[0] - b.pose[0]).powi(2) + (a.pose[1] - b.pose[1]).powi(2);
+    let mut chosen = vec![0];
+    let mut near: Vec<f64> = pool.iter().map(|p| d2(p, &pool[0])).collect();
+    while chosen.len() < k.min(pool.len()) {
+        let mut best = None;
+        let mut bd = 0.0;
+        for (i, &d) in near.iter().enumerate() {
+            if d > bd {
+                bd = d;
+                best = Some(i);
+            }
+        }
+        let Some(b) = best else { break };
+        chosen.push(b);
+        for (i, p) in pool.iter().enumerate() {
+            near[i] = near[i].min(d2(p, &pool[b]));
+        }
+    }
+    chosen.sort_unstable();
+    chosen
+}
+
+/// The estimator input of the chosen views: azimuths, and the heading to the next chosen
+/// pose in each camera frame.
+fn chosen_views(pool: &[Pooled], chosen: &[usize]) -> (Vec<View>, Vec<[f64; 3]>) {
+    let poses: Vec<[f64; 3]> = chosen.iter().map(|&i| pool[i].pose).collect();
+    let views = chosen
+        .iter()
+        .enumerate()
+        .map(|(j, &i)| {
+            let p = pool[i];
+            let heading = poses.get(j + 1).map(|q| {
+                let (dx, dy) = (q[0] - p.pose[0], q[1] - p.pose[1]);
+                wrap_angle(dy.atan2(dx) - p.pose[2])
+            });
+            View {
+                a: p.az[0],
+                b: p.az[1],
+                c: p.az[2],
+                heading,
+            }
+        })
+        .collect();
+    (views, poses)
 }
 
 /// The qualitative map (see the module documentation).
@@ -98,6 +183,10 @@ impl QualMap {
         est_params
             .validate()
             .map_err(|e| EvalError::param("qualmap.fast_sigma_scale", e.to_string()))?;
+        params
+            .refine_params
+            .validate()
+            .map_err(|e| EvalError::param("qualmap.refine_params", e.to_string()))?;
         Ok(QualMap {
             params,
             est_params,
@@ -147,67 +236,82 @@ impl QualMap {
             }
         }
         let ids: Vec<u32> = azimuths.keys().copied().collect();
-        let noise = Noise::from_deg(self.params.azimuth_noise_deg, self.params.heading_noise_deg);
-        let mut changed = Vec::new();
+        // Pool the view in every triplet it sees; collect the triplets whose chosen views
+        // changed.
+        let mut dirty: Vec<TripletId> = Vec::new();
         for i in 0..ids.len() {
             for j in (i + 1)..ids.len() {
                 for k in (j + 1)..ids.len() {
                     let t = [ids[i], ids[j], ids[k]];
-                    let view = View {
-                        a: azimuths[&t[0]],
-                        b: azimuths[&t[1]],
-                        c: azimuths[&t[2]],
-                        heading: None,
-                    };
-                    let track = match self.tracks.get_mut(&t) {
-                        Some(tr) => tr,
-                        None => {
-                            let s = self.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
-                                ^ ((t[0] as u64) << 42 | (t[1] as u64) << 21 | t[2] as u64);
-                            let est = TripletEstimator::new(
-                                self.params.method,
-                                noise,
-                                self.est_params,
-                                s,
-                            )
-                            .map_err(up)?;
-                            self.tracks.entry(t).or_insert(TripletTrack {
-                                est,
-                                last_pose: pose,
-                                views: 0,
-                            })
-                        }
-                    };
-                    if track.views >= self.params.max_views {
+                    let seed = self.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                        ^ ((t[0] as u64) << 42 | (t[1] as u64) << 21 | t[2] as u64);
+                    let track = self.tracks.entry(t).or_insert(TripletTrack {
+                        pool: Vec::new(),
+                        chosen: Vec::new(),
+                        seed,
+                    });
+                    if track.pool.len() >= qmap::estimate::MAX_VIEWS {
                         continue;
                     }
-                    if track.views > 0 {
-                        let lp = track.last_pose;
-                        let (dx, dy) = (pose[0] - lp[0], pose[1] - lp[1]);
-                        if (dx * dx + dy * dy).sqrt() < self.params.min_baseline {
-                            continue;
-                        }
-                        let heading = wrap_angle(dy.atan2(dx) - lp[2]);
-                        if track.est.set_last_heading(heading).is_err() {
-                            continue;
-                        }
+                    let far = track.pool.iter().all(|p| {
+                        (p.pose[0] - pose[0]).hypot(p.pose[1] - pose[1]) >= self.params.min_baseline
+                    });
+                    if !far {
+                        continue;
                     }
-                    // A degenerate view (e.g. the camera on the line AB) is skipped: the
-                    // estimator stays unchanged and the triplet waits for a better view.
-                    let mut trial = track.est.clone();
-                    match trial.add_view(view) {
-                        Ok(_) => {
-                            track.est = trial;
-                            track.views += 1;
-                            track.last_pose = pose;
-                            if track.views >= self.params.min_views {
-                                self.observed.insert(t, track.est.distribution().clone());
-                                changed.push(t);
-                            }
+                    track.pool.push(Pooled {
+                        pose,
+                        az: [azimuths[&t[0]], azimuths[&t[1]], azimuths[&t[2]]],
+                    });
+                    let chosen = farthest_points(&track.pool, self.params.max_views);
+                    if chosen != track.chosen {
+                        track.chosen = chosen;
+                        if track.chosen.len() >= self.params.min_views {
+                            dirty.push(t);
                         }
-                        Err(_) => self.failures += 1,
                     }
                 }
+            }
+        }
+        // Estimate the changed triplets in parallel (deterministic: per-triplet seeds).
+        let noise = Noise::from_deg(self.params.azimuth_noise_deg, self.params.heading_noise_deg);
+        let (params, est_params) = (self.params, self.est_params);
+        let jobs: Vec<Job> = dirty
+            .iter()
+            .map(|t| {
+                let tr = &self.tracks[t];
+                let (v, p) = chosen_views(&tr.pool, &tr.chosen);
+                (*t, v, p, tr.seed)
+            })
+            .collect();
+        let results: Vec<(TripletId, Option<Dist>)> = jobs
+            .into_par_iter()
+            .map(|(t, views, poses, seed)| {
+                let refined = if params.refine {
+                    refine_triplet(&views, &poses, noise, &params.refine_params, seed)
+                        .ok()
+                        .map(|r| r.distribution)
+                } else {
+                    None
+                };
+                let d = refined.or_else(|| {
+                    estimate(&views, params.method, noise, &est_params, seed)
+                        .ok()
+                        .map(|e| e.distribution)
+                });
+                (t, d)
+            })
+            .collect();
+        let mut changed = Vec::new();
+        for (t, d) in results {
+            match d {
+                Some(d) => {
+                    self.observed.insert(t, d);
+                    changed.push(t);
+                }
+                // Both estimators refused these views (degenerate geometry): keep the
+                // previous estimate, if any, and wait for better views.
+                None => self.failures += 1,
             }
         }
         Ok(changed)
@@ -241,9 +345,14 @@ impl QualMap {
         self.composed.get(&id).map(|d| (d, Source::Composed))
     }
 
-    /// Number of views a triplet has.
+    /// Number of views pooled for a triplet (each at least `min_baseline` from the others).
     pub fn views(&self, id: TripletId) -> usize {
-        self.tracks.get(&id).map_or(0, |t| t.views)
+        self.tracks.get(&id).map_or(0, |t| t.pool.len())
+    }
+
+    /// Number of views behind a triplet's current estimate.
+    pub fn chosen_views(&self, id: TripletId) -> usize {
+        self.tracks.get(&id).map_or(0, |t| t.chosen.len())
     }
 
     /// Observed triplets and their distributions.
@@ -272,7 +381,7 @@ impl QualMap {
         &self.keyframes
     }
 
-    /// Views the estimator rejected as degenerate so far.
+    /// Estimates refused by both estimators (degenerate view sets) so far.
     pub fn rejected_views(&self) -> usize {
         self.failures
     }
@@ -295,5 +404,85 @@ impl QualMap {
             .collect();
         out.sort_by_key(|e| e.id);
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pooled(x: f64, y: f64) -> Pooled {
+        Pooled {
+            pose: [x, y, 0.0],
+            az: [0.0; 3],
+        }
+    }
+
+    #[test]
+    fn farthest_points_spread_and_keep_order() {
+        let pool: Vec<Pooled> = (0..21).map(|i| pooled(i as f64 * 0.5, 0.0)).collect();
+        let c = farthest_points(&pool, 3);
+        // First, last, then the middle one.
+        assert_eq!(c, vec![0, 10, 20]);
+        assert_eq!(farthest_points(&pool, 50).len(), 21);
+        assert!(farthest_points(&[], 4).is_empty());
+    }
+
+    /// Azimuths of every landmark from a pose (noiseless).
+    fn azimuths(pose: [f64; 3], lms: &[(u32, [f64; 2])]) -> BTreeMap<u32, f64> {
+        lms.iter()
+            .map(|(id, p)| {
+                let a = (p[1] - pose[1]).atan2(p[0] - pose[0]) - pose[2];
+                (*id, wrap_angle(a))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn a_loop_of_keyframes_finds_the_true_state_deterministically() {
+        let lms = [(1, [0.0, 0.0]), (2, [0.0, 2.0]), (3, [-1.2, 2.9])];
+        let truth = qmap::edc::classify(lms[0].1, lms[1].1, lms[2].1).unwrap();
+        let run = || {
+            let mut m = QualMap::new(QualMapParams::default(), 5).unwrap();
+            for k in 0..16 {
+                let t = k as f64 * 0.4;
+                let pose = [2.5 * t.cos() + 0.5, 2.5 * t.sin() + 1.0, t + 1.6];
+                m.add_keyframe(pose, &azimuths(pose, &lms)).unwrap();
+            }
+            m
+        };
+        let m = run();
+        let (d, src) = m.get([1, 2, 3]).expect("observed");
+        assert_eq!(src, Source::Observed);
+        assert_eq!(d.argmax(), truth);
+        assert!(d.p(truth) > 0.9, "{:?}", d.probs());
+        assert!(m.chosen_views([1, 2, 3]) >= 4);
+        assert!(m.views([1, 2, 3]) >= m.chosen_views([1, 2, 3]));
+        let again = run();
+        assert_eq!(again.get([1, 2, 3]).unwrap().0.probs(), d.probs());
+    }
+
+    #[test]
+    fn refinement_off_uses_the_chain_method() {
+        let lms = [(1, [0.0, 0.0]), (2, [0.0, 2.0]), (3, [-1.2, 2.9])];
+        let p = QualMapParams {
+            refine: false,
+            ..QualMapParams::default()
+        };
+        let mut m = QualMap::new(p, 5).unwrap();
+        for k in 0..16 {
+            let t = k as f64 * 0.4;
+            let pose = [2.5 * t.cos() + 0.5, 2.5 * t.sin() + 1.0, t + 1.6];
+            m.add_keyframe(pose, &azimuths(pose, &lms)).unwrap();
+        }
+        assert!(m.get([1, 2, 3]).is_some());
+        let bad = QualMapParams {
+            refine_params: RefineParams {
+                samples: 0,
+                ..RefineParams::default()
+            },
+            ..QualMapParams::default()
+        };
+        assert!(QualMap::new(bad, 0).is_err());
     }
 }

@@ -86,3 +86,4 @@ pub mod graph;
 pub mod metrics;
 pub mod perm;
 pub mod propagate;
+pub mod refine;
