@@ -243,11 +243,75 @@ pub struct FullParams {
     /// Brier score (0.44/0.40/0.43 against 0.41/0.37/0.40) — the Gaussian approximation
     /// of C is poor for the nearly parallel rays whose volume factor it inflates.
     pub c_laplace: bool,
+    /// Which sampler implements the method (default [`FullSampler::Chain`]).
+    pub sampler: FullSampler,
+    /// Settings of [`FullSampler::SeedTree`] (unused by the chain sampler).
+    pub tree: SeedTreeParams,
+}
+
+/// Sampler of [`Method::Full`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FullSampler {
+    /// Importance sampling over joint A/B-azimuth and heading noise draws with
+    /// α-quadrature along the first locus (see the module docs). The default.
+    #[default]
+    Chain,
+    /// The seed's sampling tree, as its slides describe it: for every view draw
+    /// `samples_per_view` camera poses on that view's locus (A/B azimuths perturbed by
+    /// their noise, α uniform), pair every survivor of the previous views with every new
+    /// pose, weight the pair by the Gaussian likelihood of the measured heading and of
+    /// the C bearings of the triangulated C, drop pairs failing the consistency tests
+    /// (any residual beyond `gate_sigmas`·σ), keep the `max_survivors` heaviest, and sum
+    /// the weights per state of the triangulated C (a point per survivor). No position
+    /// prior. Measured on the bench it is *not* better than the chain (see
+    /// [`SeedTreeParams`]); 15–80 ms per 3-view triplet.
+    SeedTree,
+}
+
+/// Parameters of [`FullSampler::SeedTree`].
+///
+/// Measured (`qexplore bench triplet --methods full`, 300 trials, 2°/5°, seed 0), median
+/// DMSE / median entropy / Brier / log score / argmax accuracy:
+///
+/// | setting | DMSE | entropy | Brier | log | acc |
+/// |---|---|---|---|---|---|
+/// | chain (default sampler) | 0.399 | 0.64 | 0.414 | −0.84 | 0.69 |
+/// | tree, defaults (300/view, 3σ, 1000) | 0.407 | 0.55 | 0.459 | −1.14 | 0.68 |
+/// | tree, 100/view | 0.437 | 0.59 | 0.468 | −1.08 | 0.67 |
+/// | tree, 1000/view, 3000 survivors | 0.387 | 0.56 | 0.455 | −1.15 | 0.69 |
+/// | tree, 300/view, 30 survivors | 0.975 | 0.28 | 0.832 | −4.36 | 0.42 |
+///
+/// The tree never reaches the seed's figures (median DMSE 0.16, entropy 5·10⁻³) and is
+/// worse calibrated than the chain; the Bayes posterior of the bench itself has median
+/// DMSE 0.40 (the gold check in `qmap/tests/gold.rs`).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SeedTreeParams {
+    /// Camera poses drawn on every view's locus.
+    pub samples_per_view: usize,
+    /// Consistency test: a pair is dropped when its heading residual or any C-bearing
+    /// residual exceeds this many standard deviations.
+    pub gate_sigmas: f64,
+    /// Survivors kept after each view (the heaviest).
+    pub max_survivors: usize,
+}
+
+impl Default for SeedTreeParams {
+    fn default() -> Self {
+        SeedTreeParams {
+            samples_per_view: 300,
+            gate_sigmas: 3.0,
+            max_survivors: 1000,
+        }
+    }
 }
 
 impl Default for FullParams {
     fn default() -> Self {
         FullParams {
+            sampler: FullSampler::Chain,
+            tree: SeedTreeParams::default(),
             position_prior_radius: 2.0,
             c_laplace: false,
             draws: 64,
@@ -399,6 +463,16 @@ impl EstimatorParams {
         let r = self.full.position_prior_radius;
         if !(r >= 0.0 && r.is_finite()) {
             return bad("full.position_prior_radius", "must be a finite number >= 0");
+        }
+        let t = &self.full.tree;
+        if t.samples_per_view == 0 || t.samples_per_view > 100_000 {
+            return bad("full.tree.samples_per_view", "must be in 1..=100000");
+        }
+        if t.max_survivors == 0 || t.max_survivors > 1_000_000 {
+            return bad("full.tree.max_survivors", "must be in 1..=1000000");
+        }
+        if !(t.gate_sigmas > 0.0) {
+            return bad("full.tree.gate_sigmas", "must be > 0 (may be infinite)");
         }
         if self.full.c_samples > 100_000 {
             return bad("full.c_samples", "must be <= 100000");
@@ -826,6 +900,22 @@ impl Draw {
     }
 }
 
+/// One survivor of the seed-tree sampler: a sampled camera path and its C fit.
+#[derive(Clone, Debug)]
+struct TreeHyp {
+    poses: Vec<Pose>,
+    /// Σ of the heading log-likelihoods along the path.
+    lw_motion: f64,
+    /// Triangulated C and the log-likelihood of the C bearings.
+    fit: CFit,
+}
+
+impl TreeHyp {
+    fn lw(&self) -> f64 {
+        self.lw_motion + self.fit.logl
+    }
+}
+
 /// Re-chain one hypothesis from the first view; writes `meas.len()` poses to `out`.
 fn chain(meas: &[Meas], u: f64, branch: u64, min_gamma: f64, out: &mut Vec<Pose>) -> bool {
     out.clear();
@@ -1056,6 +1146,8 @@ pub struct TripletEstimator {
     seed: u64,
     views: Vec<View>,
     draws: Vec<Draw>,
+    /// Seed-tree sampler: the survivors after the last view.
+    tree: Vec<TreeHyp>,
     /// Baseline: per-view (C distribution, camera distribution).
     baseline_views: Vec<(Dist, Dist)>,
     /// Baseline: C's prior state distribution (uniform in the prior disc).
@@ -1082,6 +1174,7 @@ impl TripletEstimator {
             seed,
             views: Vec::new(),
             draws: Vec::new(),
+            tree: Vec::new(),
             baseline_views: Vec::new(),
             c_prior: if method == Method::Baseline {
                 c_disc_prior(params.geometry.c_prior_radius)
@@ -1211,6 +1304,12 @@ impl TripletEstimator {
                 self.baseline_views = bv;
                 est
             }
+            Method::Full if self.params.full.sampler == FullSampler::SeedTree => {
+                let tree = self.extend_tree(&v, prev_heading, &mut rng)?;
+                let est = self.tree_estimate(&tree, &v)?;
+                self.tree = tree;
+                est
+            }
             Method::Full | Method::Fast => {
                 let draws = self.extend_chains(&v, prev_heading, &mut rng)?;
                 let est = self.chain_estimate(&draws, idx + 1, &mut rng)?;
@@ -1221,6 +1320,165 @@ impl TripletEstimator {
         self.views.push(v);
         self.estimate = estimate;
         Ok(&self.estimate)
+    }
+
+    /// Seed-tree sampler: add one view to the survivors (see [`FullSampler::SeedTree`]).
+    /// O(survivors · samples_per_view · n) for the n-th view.
+    fn extend_tree(
+        &self,
+        v: &View,
+        prev_heading: Option<f64>,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Vec<TreeHyp>, QmapError> {
+        let tp = self.params.full.tree;
+        let mut geo = self.geo();
+        geo.pos_r = 0.0;
+        geo.c_laplace = false;
+        let (sa, sh) = (self.sig_az(), self.sig_hd());
+        let inv2s2 = 0.5 / (sa * sa);
+        let gate_c = tp.gate_sigmas * sa;
+        let gate_h = tp.gate_sigmas * sh;
+        // New camera poses on this view's locus: A/B azimuths perturbed, α uniform.
+        let mut fresh = Vec::with_capacity(tp.samples_per_view);
+        for _ in 0..tp.samples_per_view {
+            let m = Meas {
+                a: v.a + sa * rng.sample::<f64, _>(StandardNormal),
+                b: v.b + sa * rng.sample::<f64, _>(StandardNormal),
+                c: v.c,
+                psi: f64::NAN,
+            };
+            let u: f64 = rng.random();
+            if let Some(p) = first_pose(&m, u, geo.min_gamma) {
+                fresh.push(p);
+            }
+        }
+        let n = self.views.len() + 1;
+        let meas: Vec<Meas> = self
+            .views
+            .iter()
+            .chain(std::iter::once(v))
+            .map(|w| Meas {
+                a: w.a,
+                b: w.b,
+                c: w.c,
+                psi: f64::NAN,
+            })
+            .collect();
+        let mut out: Vec<TreeHyp> = Vec::new();
+        let consistent = |poses: &[Pose], fit: &CFit| {
+            fit.ray
+                || poses.iter().zip(&meas).all(|(q, m)| {
+                    let e = (fit.c[1] - q.p[1]).atan2(fit.c[0] - q.p[0]) - (q.th + m.c);
+                    wrap_angle(e).abs() <= gate_c
+                })
+        };
+        if n == 1 {
+            for p in fresh {
+                let fit = fit_c(&[p], &meas, &geo, inv2s2);
+                out.push(TreeHyp {
+                    poses: vec![p],
+                    lw_motion: 0.0,
+                    fit,
+                });
+            }
+        } else {
+            let psi = prev_heading.unwrap_or(f64::NAN);
+            let mut row: Vec<Pose> = Vec::with_capacity(n);
+            for h in &self.tree {
+                let last = h.poses[n - 2];
+                for p in &fresh {
+                    let dir = (p.p[1] - last.p[1]).atan2(p.p[0] - last.p[0]);
+                    let e = wrap_angle(dir - last.th - psi);
+                    if !(e.abs() <= gate_h) {
+                        continue;
+                    }
+                    row.clear();
+                    row.extend_from_slice(&h.poses);
+                    row.push(*p);
+                    let fit = fit_c(&row, &meas, &geo, inv2s2);
+                    if !consistent(&row, &fit) {
+                        continue;
+                    }
+                    out.push(TreeHyp {
+                        poses: row.clone(),
+                        lw_motion: h.lw_motion - 0.5 * e * e / (sh * sh),
+                        fit,
+                    });
+                }
+            }
+        }
+        if out.is_empty() {
+            return Err(QmapError::Degenerate(format!(
+                "seed tree: no sampled camera path passes the consistency tests of views 0..={}",
+                n - 1
+            )));
+        }
+        if out.len() > tp.max_survivors {
+            out.sort_by(|x, y| y.lw().total_cmp(&x.lw()));
+            out.truncate(tp.max_survivors);
+        }
+        Ok(out)
+    }
+
+    /// Seed-tree sampler: survivors' weights summed per state of their triangulated C
+    /// (spread along the first ray when C is only known to lie on it). O(survivors · n).
+    fn tree_estimate(&self, tree: &[TreeHyp], v: &View) -> Result<Estimate, QmapError> {
+        let n = self.views.len() + 1;
+        let mut geo = self.geo();
+        geo.pos_r = 0.0;
+        let sa = self.sig_az();
+        let inv2s2 = 0.5 / (sa * sa);
+        let meas: Vec<Meas> = self
+            .views
+            .iter()
+            .chain(std::iter::once(v))
+            .map(|w| Meas {
+                a: w.a,
+                b: w.b,
+                c: w.c,
+                psi: f64::NAN,
+            })
+            .collect();
+        let best = tree
+            .iter()
+            .map(TreeHyp::lw)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let mut w = [0.0; NUM_STATES];
+        let mut cams = vec![[0.0; NUM_STATES]; n];
+        for h in tree {
+            let wt = (h.lw() - best).exp();
+            if !(wt > 0.0) {
+                continue;
+            }
+            for (k, q) in h.poses.iter().enumerate() {
+                cams[k][classify_frame(q.p[0], q.p[1]).index()] += wt;
+            }
+            if h.fit.ray {
+                let mut pts: Vec<([f64; 2], f64)> = Vec::with_capacity(geo.ray_samples);
+                ray_points(&h.poses, &meas, &geo, inv2s2, |c, lw| pts.push((c, lw)));
+                let mut lse = LogSumExp::new();
+                pts.iter().for_each(|p| lse.add(p.1));
+                let tot = lse.value();
+                for (c, lw) in pts {
+                    w[classify_frame(c[0], c[1]).index()] += wt * (lw - tot).exp();
+                }
+            } else {
+                w[classify_frame(h.fit.c[0], h.fit.c[1]).index()] += wt;
+            }
+        }
+        let distribution = Dist::from_weights(&w)
+            .map_err(|_| QmapError::Degenerate("no survivor carries probability mass".into()))?;
+        let camera_states = cams
+            .iter()
+            .map(|c| Dist::from_weights(c))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|_| QmapError::Degenerate("no camera survivor carries mass".into()))?;
+        Ok(Estimate {
+            map_state: distribution.argmax(),
+            distribution,
+            camera_states,
+            hypotheses: tree.len(),
+        })
     }
 
     fn extend_chains(
@@ -1664,6 +1922,48 @@ mod tests {
         for k in 0..NUM_STATES {
             assert!((same.distribution.probs()[k] - d1.probs()[k]).abs() < 1e-9);
         }
+    }
+
+    #[test]
+    fn seed_tree_is_valid_reproducible_and_informative() {
+        let cfg = BenchConfig::default();
+        let noise = Noise::from_deg(2.0, 5.0);
+        let mut params = EstimatorParams::default();
+        params.full.sampler = FullSampler::SeedTree;
+        params.full.tree.samples_per_view = 100;
+        let mut p_truth = 0.0;
+        let n = 16;
+        for t in 0..n {
+            let (a, b, c, poses) = bench_scenario(&cfg, t);
+            let mut rng = ChaCha8Rng::seed_from_u64(t as u64);
+            let views = simulate_views(a, b, c, &poses, noise, &mut rng).unwrap();
+            let mut est = TripletEstimator::new(Method::Full, noise, params, 3).unwrap();
+            let mut ok = true;
+            for v in &views {
+                let r = est.add_view(*v).cloned();
+                match r {
+                    Ok(e) => {
+                        let s: f64 = e.distribution.probs().iter().sum();
+                        assert!((s - 1.0).abs() < 1e-9);
+                        assert_eq!(e.camera_states.len(), est.views().len());
+                    }
+                    Err(QmapError::Degenerate(_)) => {
+                        ok = false;
+                        break;
+                    }
+                    Err(e) => panic!("{e}"),
+                }
+            }
+            if !ok {
+                continue;
+            }
+            let again = estimate(&views, Method::Full, noise, &params, 3).unwrap();
+            assert_eq!(&again.distribution, est.distribution());
+            p_truth += est.distribution().p(classify(a, b, c).unwrap());
+        }
+        let mean = p_truth / n as f64;
+        // uniform would give 0.05; the chain sampler gives about 0.6 on these scenarios
+        assert!(mean > 0.4, "mean P(truth) {mean}");
     }
 
     #[test]

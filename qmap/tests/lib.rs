@@ -4,4 +4,5 @@ mod compose;
 mod dist;
 mod edc;
 mod estimate;
+mod gold;
 mod propagate;
