@@ -87,6 +87,9 @@ impl Policy for NbvPolicy {
             .collect();
         let mut params = self.params.clone();
         params.robot_radius = ctx.checker.radius();
+        // Every scored candidate: when the best-scoring ones (often close by) carry no
+        // gain, the pick below falls through to the best-scoring one that does.
+        params.report_top = usize::MAX;
         let pc = PlanContext {
             belief: ctx.belief,
             map: &self.map,

@@ -69,6 +69,13 @@ pub struct NbvParams {
     pub report_top: usize,
     /// PRM parameters.
     pub prm: PrmParams,
+    /// When fewer than this fraction of the generated candidates are reachable, the PRM
+    /// is grown by `grow_samples` and searched again, at most `grow_rounds` times.
+    pub min_reachable_fraction: f64,
+    /// Samples added per growth round.
+    pub grow_samples: usize,
+    /// Growth rounds per decision at most (0 turns growth off).
+    pub grow_rounds: usize,
 }
 
 impl Default for NbvParams {
@@ -87,6 +94,9 @@ impl Default for NbvParams {
             landmark_clearance: 0.3,
             report_top: 10,
             prm: PrmParams::default(),
+            min_reachable_fraction: 0.5,
+            grow_samples: 300,
+            grow_rounds: 2,
         }
     }
 }
@@ -242,10 +252,25 @@ pub fn decide(
     if n_generated == 0 {
         return Err(PlannerError::NothingToExplore);
     }
-    let cost_map = prm
+    let mut cost_map = prm
         .cost_map(&checker, Point::new(robot.x, robot.y))
         .map_err(|e| PlannerError::Topo(e.to_string()))?;
-    let cands = price(cands, &cost_map, &checker);
+    let mut priced = price(cands.clone(), &cost_map, &checker);
+    // A roadmap that reaches few of the candidates (e.g. a room whose doorway lost its
+    // edges when new surfaces appeared) is grown and searched again.
+    for _ in 0..params.grow_rounds {
+        if priced.len() as f64 >= params.min_reachable_fraction * n_generated as f64 {
+            break;
+        }
+        if prm.grow(&checker, params.grow_samples) == 0 {
+            break;
+        }
+        cost_map = prm
+            .cost_map(&checker, Point::new(robot.x, robot.y))
+            .map_err(|e| PlannerError::Topo(e.to_string()))?;
+        priced = price(cands.clone(), &cost_map, &checker);
+    }
+    let cands = priced;
     if cands.is_empty() {
         return Err(PlannerError::NoCandidate(format!(
             "{n_generated} candidates generated, none reachable on the PRM"
