@@ -77,7 +77,7 @@ impl Default for QualMapParams {
             refine_params: RefineParams::default(),
             azimuth_noise_deg: 1.0,
             heading_noise_deg: 3.0,
-            max_views: 12,
+            max_views: 20,
             min_baseline: 0.6,
             min_views: 4,
             compose: true,
