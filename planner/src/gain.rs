@@ -111,7 +111,9 @@ impl TripletMap {
     }
 
     /// Record a view from `position` of every triplet among `seen` (landmark ids). Views
-    /// closer than the spacing to the last recorded one are skipped. O(s³).
+    /// closer than the spacing to any recorded one of the triplet are skipped (a covering
+    /// of the places it was seen from, as a host that pools spread-out views keeps them).
+    /// O(s³·v) for s landmarks seen and v views per triplet.
     pub fn record_view(&mut self, position: [f64; 2], seen: &[u32]) {
         let mut ids: Vec<u32> = seen.to_vec();
         ids.sort_unstable();
@@ -121,8 +123,8 @@ impl TripletMap {
                 for k in j + 1..ids.len() {
                     let r = self.records.entry([ids[i], ids[j], ids[k]]).or_default();
                     if r.views
-                        .last()
-                        .is_none_or(|v| dist(*v, position) >= self.min_view_spacing)
+                        .iter()
+                        .all(|v| dist(*v, position) >= self.min_view_spacing)
                     {
                         r.views.push(position);
                     }
@@ -542,6 +544,9 @@ pub struct GainContext<'a> {
     ids: Vec<u32>,
     /// Landmark Gaussians by dense index.
     gauss: Vec<LandmarkGauss>,
+    /// The map's view spacing: a view closer than this to a recorded view of a triplet
+    /// adds nothing to it (the host does not take it).
+    spacing: f64,
 }
 
 impl<'a> GainContext<'a> {
@@ -609,6 +614,7 @@ impl<'a> GainContext<'a> {
             saturation: 0.98,
             gauss: ids.iter().map(|id| landmarks[id]).collect(),
             ids: ids.clone(),
+            spacing: map.min_view_spacing,
         };
         let mut rec: Vec<Option<&'a TripletRecord>> = vec![None; n * n * n];
         for (k, r) in &map.records {
@@ -717,7 +723,9 @@ impl<'a> GainContext<'a> {
     }
 
     /// Stage-A (present ISC, expected posterior ISC) of every triplet among `visible`
-    /// (ids; unknown ids ignored), with dense index and landmark indices. O(T_v·S_o·S_i).
+    /// (ids; unknown ids ignored), with dense index and landmark indices; triplets with a
+    /// recorded view closer than the map's spacing to `q` are left out (a view there adds
+    /// nothing). O(T_v·(S_o·S_i + V)).
     fn visible_posteriors(&self, q: [f64; 2], visible: &[u32]) -> Vec<SeenTriplet> {
         let mut vi: Vec<usize> = visible
             .iter()
@@ -730,9 +738,15 @@ impl<'a> GainContext<'a> {
             for b in a + 1..vi.len() {
                 for c in b + 1..vi.len() {
                     let ix = [vi[a], vi[b], vi[c]];
+                    let t = tri(self.n, ix[0], ix[1], ix[2]);
+                    let redundant = self.rec[t]
+                        .is_some_and(|r| r.views.iter().any(|v| dist(*v, q) < self.spacing));
+                    if redundant {
+                        continue;
+                    }
                     let (present, post) = self.posterior_idx(ix, q);
                     out.push(SeenTriplet {
-                        t: tri(self.n, ix[0], ix[1], ix[2]),
+                        t,
                         ix,
                         present,
                         post,
@@ -1179,6 +1193,28 @@ mod tests {
         assert!(post - present <= 0.01 + 1e-12);
         assert!(map.set_isc([1, 1, 2], 0.5).is_err());
         assert!(map.set_isc([1, 2, 3], f64::NAN).is_err());
+    }
+
+    #[test]
+    fn a_view_next_to_a_recorded_one_gains_nothing() {
+        let p = GainParams::default();
+        let l = lms();
+        let mut map = TripletMap::new(0.6);
+        map.record_view([3.0, -1.0], &[1, 2, 3]);
+        map.record_view([3.0, 3.0], &[1, 2, 3]);
+        // Closer than the spacing to a recorded view (not only the last): not recorded.
+        map.record_view([3.2, -1.1], &[1, 2, 3]);
+        assert_eq!(map.records[&[1, 2, 3]].views.len(), 2);
+        map.set_isc([1, 2, 3], 0.3).unwrap();
+        let ctx = GainContext::new(&l, &map, &p, 6.0);
+        let near = ctx.gain([3.2, -1.1], &[1, 2, 3]);
+        assert_eq!(near.triplets_seen, 0);
+        assert_eq!(near.observed, 0.0);
+        let far = ctx.gain([0.5, 4.0], &[1, 2, 3]);
+        assert_eq!(far.triplets_seen, 1);
+        assert!(far.observed > 0.0, "{far:?}");
+        let b = ctx.rescore(&[([3.2, -1.1, 0.0], &[1, 2, 3][..])]);
+        assert_eq!(b[0].observed, 0.0);
     }
 
     #[test]
