@@ -142,6 +142,9 @@ pub struct ExploreParams {
     pub random_samples: usize,
     /// NBV policy: stop when the best candidate's expected gain is below this.
     pub nbv_min_gain: f64,
+    /// NBV policy: the planner's parameters (its robot radius and report length are set
+    /// by the loop).
+    pub nbv: planner::nbv::NbvParams,
 }
 
 impl Default for ExploreParams {
@@ -174,6 +177,7 @@ impl Default for ExploreParams {
             failed_goal_radius: 0.6,
             random_samples: 40,
             nbv_min_gain: 0.05,
+            nbv: planner::nbv::NbvParams::default(),
         }
     }
 }

@@ -36,7 +36,7 @@ impl NbvPolicy {
     /// A policy with the loop's parameters.
     pub fn new(params: &ExploreParams) -> Result<NbvPolicy, EvalError> {
         Ok(NbvPolicy {
-            params: NbvParams::default(),
+            params: params.nbv.clone(),
             min_gain: params.nbv_min_gain,
             map: TripletMap::new(params.qualmap.min_baseline),
             keyframes_seen: 0,

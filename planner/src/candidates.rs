@@ -59,8 +59,8 @@ pub struct CandidateParams {
 impl Default for CandidateParams {
     fn default() -> Self {
         CandidateParams {
-            ring_radii: vec![1.5, 3.0],
-            ring_points: 8,
+            ring_radii: vec![1.0, 2.0, 3.0],
+            ring_points: 12,
             views_wanted: 4,
             frontier_offset: 0.6,
             min_distance: 0.5,
