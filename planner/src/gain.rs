@@ -189,6 +189,13 @@ pub struct GainParams {
     pub heading_sigma: f64,
     /// Stage B: parameters of the single-triplet estimator (fast method).
     pub estimator: EstimatorParams,
+    /// Stage A: a view of a triplet from a new place (beyond the map's view spacing from
+    /// its recorded views) is assumed to remove at least this fraction of the triplet's
+    /// remaining uncertainty. The metric surrogate saturates once the landmarks are known
+    /// metrically (range sensing) while the host's qualitative estimate can still be
+    /// uncertain; without a floor such triplets never reach stage B, which re-scores with
+    /// the estimator. 0 turns the floor off.
+    pub min_view_gain: f64,
 }
 
 impl Default for GainParams {
@@ -208,6 +215,7 @@ impl Default for GainParams {
             rescore_max_views: 4,
             heading_sigma: 3f64.to_radians(),
             estimator: EstimatorParams::default(),
+            min_view_gain: 0.2,
         }
     }
 }
@@ -704,6 +712,7 @@ impl<'a> GainContext<'a> {
         } else {
             1.0
         };
+        let resid = resid.min(1.0 - self.params.min_view_gain.clamp(0.0, 1.0));
         (present, 1.0 - (1.0 - present) * resid)
     }
 
@@ -1215,6 +1224,18 @@ mod tests {
         assert!(far.observed > 0.0, "{far:?}");
         let b = ctx.rescore(&[([3.2, -1.1, 0.0], &[1, 2, 3][..])]);
         assert_eq!(b[0].observed, 0.0);
+        // A new place removes at least `min_view_gain` of the remaining uncertainty in
+        // stage A, however sure the metric surrogate already is.
+        assert!(
+            far.observed >= p.min_view_gain * (1.0 - 0.3) - 1e-12,
+            "{far:?}"
+        );
+        let off = GainParams {
+            min_view_gain: 0.0,
+            ..GainParams::default()
+        };
+        let ctx0 = GainContext::new(&l, &map, &off, 6.0);
+        assert!(ctx0.gain([0.5, 4.0], &[1, 2, 3]).observed <= far.observed + 1e-12);
     }
 
     #[test]
