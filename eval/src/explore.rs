@@ -808,10 +808,13 @@ pub fn run_with_policy(
                 let before = lp.changed.len();
                 lp.integrate_scan()?;
                 if lp.changed.len() > before {
-                    // New surfaces: is the rest of the path still free?
+                    // New surfaces: is the rest of the path still free? Checked with no
+                    // more clearance than the path was planned with (a decision next to a
+                    // wall plans with a shrunk disc), or a freshly planned path would be
+                    // "blocked" at once and the decision budget burnt on the spot.
                     let known = lp.known_set()?;
-                    let checker = DiscChecker::new(&known, robot.radius + 0.5 * params.inflation)
-                        .map_err(up)?;
+                    let check_radius = (robot.radius + 0.5 * params.inflation).min(radius);
+                    let checker = DiscChecker::new(&known, check_radius).map_err(up)?;
                     let rest = remaining_path(lp.pursuit.path(), pose.xy());
                     if !rest
                         .windows(2)
