@@ -5,5 +5,7 @@
 mod compose;
 #[path = "qmap/estimate.rs"]
 mod estimate;
+#[path = "qmap/refine.rs"]
+mod refine;
 
-criterion::criterion_main!(estimate::benches, compose::benches);
+criterion::criterion_main!(estimate::benches, compose::benches, refine::benches);
