@@ -30,6 +30,13 @@
 //! for the *fast* one; the *baseline* takes each view alone and fuses by product. The
 //! estimator is incremental: add views one at a time, read the distribution after each.
 //!
+//! **Joint refinement** ([`refine`]). With many views along a path (a moving robot), the
+//! chain above drifts: each pose is carried forward from the previous one. [`refine`]
+//! instead minimises the whitened residuals of every azimuth and heading over all camera
+//! poses and C at once (Levenberg–Marquardt in the AB frame, started from rough poses such
+//! as odometry), and reads the state distribution off the Laplace posterior of C, its
+//! covariance inflated by the variance factor χ²/dof when that exceeds 1.
+//!
 //! ```
 //! use qmap::estimate::{EstimatorParams, Method, Noise, TripletEstimator, simulate_views};
 //! use rand::{SeedableRng, rngs::ChaCha8Rng};
