@@ -53,9 +53,31 @@
 //!   times the position prior. The prior is the area prior above times a proper,
 //!   heavy-tailed prior on every camera position and on C, density (1 + d²/R²)⁻²/(πR²)
 //!   at distance d from the AB midpoint (`position_prior_radius` R, baselines), which
-//!   keeps far-away, ill-conditioned solutions from soaking up mass. On the bench the
-//!   result is calibrated (see [`MethodSummary::reliability`]); it is broader than the
-//!   fast method's because the fast method ignores the noise propagated into C.
+//!   keeps far-away, ill-conditioned solutions from soaking up mass; the chain prunes
+//!   with this weight.
+//!
+//!   From the third view on the final weights are exact in two respects (both on by
+//!   default, fields of [`FullParams`]):
+//!   - *C integral* (`c_importance`): a hypothesis' weight must be
+//!     ∫ L(C)·p(C | poses) dC, not the peak likelihood at the least-squares C. Its
+//!     `c_samples` points are drawn from the Gaussian (Laplace) approximation widened
+//!     1.5× and weighted by the exact C-bearing likelihood × prior / proposal density.
+//!   - *Scene prior* (`scene_box`): A, B, C and every camera uniform and independent in a
+//!     square (aspect W × H) of unknown position, orientation and size — in the AB frame a
+//!     joint density of C and the cameras (see [`FullParams::scene_box`]) that replaces
+//!     the heavy-tailed one. It is the exact prior of the bench's scenarios (up to the
+//!     box's aspect 6 × 7; [1, 1] and [6, 7] give the same figures).
+//!
+//!   Checked against an independent reference posterior (`qmap/tests/gold.rs`:
+//!   pushforward importance sampling over all 11 unknowns of the 3-view problem, every
+//!   exact root of the noiseless system weighted by prior / |det J|): on the first 100
+//!   bench trials the median total-variation distance to the reference under the bench
+//!   prior is 0.037 (the reference's own Monte-Carlo error 0.019); without these two
+//!   corrections it was 0.070, with a mean of 0.114 against 0.065 now. On the bench
+//!   (300 trials, 2°/5°) they lower the median DMSE from 0.399 to 0.368 and the Brier
+//!   score from 0.414 to 0.383 (the exact posterior's: 0.402 and 0.370). The result is
+//!   calibrated (see [`MethodSummary::reliability`]); it is broader than the fast
+//!   method's because the fast method ignores the noise propagated into C.
 //! * [`Method::Fast`] — geometry only: the measured values define a single locus chain, no
 //!   noise samples; the residual tolerance is the inflated width
 //!   `sigma_scale·√(σφ² + σψ²)`; each hypothesis contributes its triangulated C.
@@ -69,7 +91,7 @@
 //! The estimator also gives the camera's own qualitative state in the AB frame for every
 //! view (qualitative localisation).
 //!
-//! Complexity per added view: Full O(draws·(H + refine)·n), Fast O((H + refine)·n) with
+//! Complexity per added view: Full O(draws·(H + refine)·n·(1 + c_samples·scene_angles)), Fast O((H + refine)·n) with
 //! H ≤ `max_hypotheses` hypotheses and n views; Baseline O(samples).
 
 // `!(x > 0.0)` is used on purpose: it is also true for NaN.
@@ -245,6 +267,25 @@ pub struct FullParams {
     pub c_laplace: bool,
     /// Which sampler implements the method (default [`FullSampler::Chain`]).
     pub sampler: FullSampler,
+    /// Scene prior (chain sampler only): `[W, H]`, the aspect of a box in which A, B, C
+    /// and every camera are a priori uniform and independent, the box itself at an
+    /// unknown position, orientation and scale. In the AB frame this is the density
+    /// p(C, P₁..Pₙ) ∝ ∫dρ ∫ds s^(2n+3)·(W − s·a(ρ))₊·(H − s·b(ρ))₊ with a, b the
+    /// extents of all points rotated by ρ (the s-integral in closed form, the ρ-integral
+    /// by `scene_angles` midpoints over [0, π)). It replaces the heavy-tailed position
+    /// prior in the final weights from the third view on (the chain still prunes with
+    /// the heavy-tailed one; with fewer views C lies on a ray and the chain's weights
+    /// are used). `None` (default):
+    /// off. With the bench's own region (`[6, 7]`) it is the bench's exact prior.
+    pub scene_box: Option<[f64; 2]>,
+    /// Midpoints of the ρ-quadrature of the scene prior.
+    pub scene_angles: usize,
+    /// Integrate C exactly (by importance sampling) in the final weights: the
+    /// `c_samples` points of every hypothesis are drawn from its Gaussian approximation
+    /// widened 1.5× and weighted by the exact C-bearing likelihood × prior / proposal
+    /// density (parallel-ray hypotheses: points along the ray, with the ridge width
+    /// √(2π)σ). From the third view on.
+    pub c_importance: bool,
     /// Settings of [`FullSampler::SeedTree`] (unused by the chain sampler).
     pub tree: SeedTreeParams,
 }
@@ -276,7 +317,8 @@ pub enum FullSampler {
 ///
 /// | setting | DMSE | entropy | Brier | log | acc |
 /// |---|---|---|---|---|---|
-/// | chain (default sampler) | 0.399 | 0.64 | 0.414 | −0.84 | 0.69 |
+/// | chain (default sampler) | 0.368 | 0.64 | 0.383 | −0.74 | 0.72 |
+/// | chain, peak C likelihood, heavy-tailed prior (before) | 0.399 | 0.64 | 0.414 | −0.84 | 0.69 |
 /// | tree, defaults (300/view, 3σ, 1000) | 0.407 | 0.55 | 0.459 | −1.14 | 0.68 |
 /// | tree, 100/view | 0.437 | 0.59 | 0.468 | −1.08 | 0.67 |
 /// | tree, 1000/view, 3000 survivors | 0.387 | 0.56 | 0.455 | −1.15 | 0.69 |
@@ -312,6 +354,9 @@ impl Default for FullParams {
         FullParams {
             sampler: FullSampler::Chain,
             tree: SeedTreeParams::default(),
+            scene_box: Some([1.0, 1.0]),
+            scene_angles: 8,
+            c_importance: true,
             position_prior_radius: 2.0,
             c_laplace: false,
             draws: 64,
@@ -463,6 +508,14 @@ impl EstimatorParams {
         let r = self.full.position_prior_radius;
         if !(r >= 0.0 && r.is_finite()) {
             return bad("full.position_prior_radius", "must be a finite number >= 0");
+        }
+        if let Some([w, h]) = self.full.scene_box
+            && !(w > 0.0 && h > 0.0 && w.is_finite() && h.is_finite())
+        {
+            return bad("full.scene_box", "both sides must be finite numbers > 0");
+        }
+        if self.full.scene_angles < 4 || self.full.scene_angles > 100_000 {
+            return bad("full.scene_angles", "must be in 4..=100000");
         }
         let t = &self.full.tree;
         if t.samples_per_view == 0 || t.samples_per_view > 100_000 {
@@ -900,6 +953,59 @@ impl Draw {
     }
 }
 
+/// Log-mass cut of [`TripletEstimator::weighted_estimate`] below the best hypothesis.
+const SCENE_CUT: f64 = 25.0;
+
+/// Width of the importance proposal of C relative to its Laplace (Gaussian)
+/// approximation ([`FullParams::c_importance`]): heavier than the target's core.
+const C_IS_INFLATE: f64 = 1.5;
+
+/// (sin ρ, cos ρ) at the `k` midpoints of [0, π) (the scene prior's quadrature).
+fn scene_rotations(k: usize) -> Vec<(f64, f64)> {
+    (0..k)
+        .map(|j| ((j as f64 + 0.5) / k as f64 * PI).sin_cos())
+        .collect()
+}
+
+/// Log density (up to a constant) of the scene prior of frame points `pts` (every point
+/// but A = (0,0) and B = (0,1)): A, B and `pts` uniform and independent in a box of
+/// aspect `wh` at unknown position, orientation and scale (see
+/// [`FullParams::scene_box`]). Midpoint rule in the orientation ρ over [0, π) (the
+/// integrand is π-periodic); `rot` holds (sin ρ, cos ρ) of the midpoints
+/// ([`scene_rotations`]). O(rot.len()·pts.len()).
+/// O(k·pts.len()).
+fn log_scene_prior(pts: &[[f64; 2]], wh: [f64; 2], rot: &[(f64, f64)]) -> f64 {
+    let [w, h] = wh;
+    let e = (1 + 2 * pts.len()) as i32;
+    let mut tot = 0.0;
+    for &(sn, cs) in rot {
+        // A = (0,0) and B = (0,1) rotated
+        let (mut x0, mut x1) = ((-sn).min(0.0), (-sn).max(0.0));
+        let (mut y0, mut y1) = (cs.min(0.0), cs.max(0.0));
+        for p in pts {
+            let (u, v) = (cs * p[0] - sn * p[1], sn * p[0] + cs * p[1]);
+            x0 = x0.min(u);
+            x1 = x1.max(u);
+            y0 = y0.min(v);
+            y1 = y1.max(v);
+        }
+        let (a, b) = (x1 - x0, y1 - y0);
+        let m = (w / a).min(h / b);
+        if !(m.is_finite() && m > 0.0) {
+            continue;
+        }
+        // ∫₀ᵐ sᵉ (w − a s)(h − b s) ds
+        let ef = e as f64;
+        tot += m.powi(e + 1)
+            * (w * h / (ef + 1.0) - (w * b + h * a) * m / (ef + 2.0) + a * b * m * m / (ef + 3.0));
+    }
+    if tot > 0.0 {
+        tot.ln()
+    } else {
+        f64::NEG_INFINITY
+    }
+}
+
 /// One survivor of the seed-tree sampler: a sampled camera path and its C fit.
 #[derive(Clone, Debug)]
 struct TreeHyp {
@@ -1312,7 +1418,17 @@ impl TripletEstimator {
             }
             Method::Full | Method::Fast => {
                 let draws = self.extend_chains(&v, prev_heading, &mut rng)?;
-                let est = self.chain_estimate(&draws, idx + 1, &mut rng)?;
+                let fp = &self.params.full;
+                // From the third view on (C triangulated); before, C lies on a ray and
+                // the chain's own weights are used.
+                let est = if self.method == Method::Full
+                    && idx >= 2
+                    && (fp.scene_box.is_some() || fp.c_importance)
+                {
+                    self.weighted_estimate(&draws, idx + 1, fp.scene_box, &mut rng)?
+                } else {
+                    self.chain_estimate(&draws, idx + 1, &mut rng)?
+                };
                 self.draws = draws;
                 est
             }
@@ -1620,6 +1736,144 @@ impl TripletEstimator {
             )));
         }
         Ok(draws)
+    }
+
+    /// The full method's estimate with [`FullParams::scene_box`] and/or
+    /// [`FullParams::c_importance`]: every hypothesis' C samples are weighted by the prior
+    /// in use (the scene prior of C and the cameras in place of the heavy-tailed position
+    /// prior, or the heavy-tailed prior of C) and, with `c_importance`, by the exact
+    /// C-bearing likelihood over the proposal density, so the C integral
+    /// ∫ L(C)·p(C | poses) dC is an importance-sampling estimate rather than the peak
+    /// likelihood (or its Laplace approximation) at the least-squares C.
+    /// O(H·c_samples·(n + scene_angles·n)) for H hypotheses.
+    fn weighted_estimate(
+        &self,
+        draws: &[Draw],
+        n: usize,
+        scene: Option<[f64; 2]>,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Estimate, QmapError> {
+        let geo = self.geo();
+        let sa = self.sig_az();
+        let inv2s2 = 0.5 / (sa * sa);
+        let cs = self.params.full.c_samples.max(1);
+        let is = self.params.full.c_importance;
+        let rot = scene_rotations(self.params.full.scene_angles);
+        let gmin = geo.min_gamma;
+        let gmax = draws
+            .iter()
+            .flat_map(|d| d.hyps.iter().map(move |h| d.log_mass(h, gmin)))
+            .fold(f64::NEG_INFINITY, f64::max);
+        // (log weight, state of C, draw, hypothesis)
+        let mut items: Vec<(f64, usize, usize, usize)> = Vec::new();
+        let mut pts: Vec<[f64; 2]> = Vec::with_capacity(n + 1);
+        let ln_disc = (PI * geo.c_prior_radius * geo.c_prior_radius).ln();
+        let ln_ridge = ((2.0 * PI).sqrt() * sa).ln();
+        for (di, d) in draws.iter().enumerate() {
+            for (i, h) in d.hyps.iter().enumerate() {
+                let lm = d.log_mass(h, gmin);
+                // Hypotheses this far below the best cannot gain it back from the prior
+                // ratio of any plausible configuration.
+                if !(lm > gmax - SCENE_CUT) {
+                    continue;
+                }
+                let poses = &d.poses[i * n..(i + 1) * n];
+                let cam_lpos: f64 = poses.iter().map(|q| geo.lpos(q.p)).sum();
+                // log prior of C (and, for the scene prior, of the whole configuration
+                // in place of the cameras' heavy-tailed prior)
+                let mut lprior_c = |c: [f64; 2]| match scene {
+                    Some(wh) => {
+                        pts.clear();
+                        pts.extend(poses.iter().map(|q| q.p));
+                        pts.push(c);
+                        log_scene_prior(&pts, wh, &rot) - cam_lpos
+                    }
+                    None => geo.lpos(c),
+                };
+                let mut push = |lw: f64, c: [f64; 2]| {
+                    if lw.is_finite() {
+                        items.push((lw, classify_frame(c[0], c[1]).index(), di, i));
+                    }
+                };
+                if h.fit.ray {
+                    let mut cp: Vec<([f64; 2], f64)> = Vec::with_capacity(geo.ray_samples);
+                    let lchord = ray_points(poses, &d.meas, &geo, inv2s2, |c, lw| cp.push((c, lw)));
+                    if is {
+                        // ∫ L p dC = √(2π)σ·∫ t·L_other(t)·p(C(t)) dt over the chord,
+                        // points area-uniform on it
+                        let b =
+                            lm - h.fit.logl + ln_ridge + lchord + ln_disc - (cp.len() as f64).ln();
+                        for (c, lw) in cp {
+                            let lp = lprior_c(c);
+                            push(b + lw + lp, c);
+                        }
+                    } else {
+                        let mut lse = LogSumExp::new();
+                        cp.iter().for_each(|p| lse.add(p.1));
+                        let tot = lse.value();
+                        // the chain's C prior here is uniform in the prior disc: divide it out
+                        for (c, lw) in cp {
+                            let lp = lprior_c(c);
+                            push(lm + lw - tot + ln_disc + lp, c);
+                        }
+                    }
+                } else {
+                    let [l11, l21, l22] = h.fit.chol;
+                    let kappa = if is { C_IS_INFLATE } else { 1.0 };
+                    // proposal N(Ĉ, (κσ)²·M⁻¹): log density normaliser
+                    let ln_q0 = -(2.0 * PI * (kappa * sa).powi(2) * l11 * l22).ln();
+                    let b = if is {
+                        lm - h.fit.logl - (cs as f64).ln()
+                    } else {
+                        lm - geo.lpos(h.fit.c) - (cs as f64).ln()
+                    };
+                    for _ in 0..cs {
+                        let z1: f64 = rng.sample(StandardNormal);
+                        let z2: f64 = rng.sample(StandardNormal);
+                        let c = [
+                            h.fit.c[0] + kappa * sa * l11 * z1,
+                            h.fit.c[1] + kappa * sa * (l21 * z1 + l22 * z2),
+                        ];
+                        let lp = lprior_c(c);
+                        if is {
+                            let ll = -ray_ssr(c, poses, &d.meas) * inv2s2;
+                            let lq = ln_q0 - 0.5 * (z1 * z1 + z2 * z2);
+                            push(b + ll + lp - lq, c);
+                        } else {
+                            push(b + lp, c);
+                        }
+                    }
+                }
+            }
+        }
+        let best = items.iter().map(|x| x.0).fold(f64::NEG_INFINITY, f64::max);
+        let mut w = [0.0; NUM_STATES];
+        let mut cams = vec![[0.0; NUM_STATES]; n];
+        let mut count = 0;
+        for &(lw, s, di, i) in &items {
+            let wt = (lw - best).exp();
+            if !(wt > 0.0) {
+                continue;
+            }
+            count += 1;
+            w[s] += wt;
+            for (kk, q) in draws[di].poses[i * n..(i + 1) * n].iter().enumerate() {
+                cams[kk][classify_frame(q.p[0], q.p[1]).index()] += wt;
+            }
+        }
+        let distribution = Dist::from_weights(&w)
+            .map_err(|_| QmapError::Degenerate("no hypothesis carries probability mass".into()))?;
+        let camera_states = cams
+            .iter()
+            .map(|c| Dist::from_weights(c))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|_| QmapError::Degenerate("no camera hypothesis carries mass".into()))?;
+        Ok(Estimate {
+            map_state: distribution.argmax(),
+            distribution,
+            camera_states,
+            hypotheses: count,
+        })
     }
 
     fn chain_estimate(

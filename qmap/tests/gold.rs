@@ -351,6 +351,7 @@ fn log_prior_bench(x: &X, w: f64, h: f64) -> f64 {
 
 /// Reference posteriors (prior A, prior B) from `draws` pushforward draws, plus the
 /// effective sample sizes and the split-half total-variation distances (MC error).
+#[derive(Clone, serde::Serialize, serde::Deserialize)]
 struct Gold {
     full_prior: [f64; 20],
     bench_prior: [f64; 20],
@@ -545,12 +546,24 @@ fn gold_posterior_report() {
         ..BenchConfig::default()
     };
     let noise = Noise::from_deg(cfg.noise_deg, cfg.heading_noise_deg);
+    // GOLD_CACHE=file: reuse the references of an earlier run with the same settings
+    // (written when the file does not exist), so estimator variants compare quickly.
+    let key = format!("{trials}/{draws}/{}/{}", nz[0], nz[1]);
+    let cache_file = std::env::var("GOLD_CACHE").ok();
+    let cached: Option<Vec<Gold>> = cache_file.as_ref().and_then(|f| {
+        let s = std::fs::read_to_string(f).ok()?;
+        let (k, g): (String, Vec<Gold>) = serde_json::from_str(&s).ok()?;
+        (k == key).then_some(g)
+    });
     let rows: Vec<_> = (0..trials)
         .into_par_iter()
         .map(|t| {
             let (views, truth) = bench_z(&cfg, t);
             let z = z_of(&views);
-            let g = gold(&z, noise, draws, 1500, cfg.region, 77 + t as u64);
+            let g = match &cached {
+                Some(c) => c[t].clone(),
+                None => gold(&z, noise, draws, 1500, cfg.region, 77 + t as u64),
+            };
             let seed = qmap::estimate::mix_seed(qmap::estimate::mix_seed(cfg.seed, t as u64), 1000);
             let fe = |m| {
                 estimate(&views, m, noise, &params, seed)
@@ -559,6 +572,15 @@ fn gold_posterior_report() {
             };
             (t, truth, g, fe(Method::Full), fe(Method::Fast))
         })
+        .collect();
+    if let (Some(f), None) = (&cache_file, &cached) {
+        let g: Vec<&Gold> = rows.iter().map(|r| &r.2).collect();
+        std::fs::write(f, serde_json::to_string(&(&key, g)).unwrap()).unwrap();
+    }
+    // GOLD_SHOW=2,86: print the most probable states of these trials
+    let show: Vec<usize> = env("GOLD_SHOW", "")
+        .split(',')
+        .filter_map(|x| x.parse().ok())
         .collect();
     let mut tv_fa = Vec::new();
     let mut tv_fb = Vec::new();
@@ -579,6 +601,24 @@ fn gold_posterior_report() {
             g.split_tv[0],
             g.split_tv[1],
         );
+        if show.contains(t) {
+            let top = |p: &[f64; 20]| {
+                let mut i: Vec<usize> = (0..20).collect();
+                i.sort_by(|&a, &b| p[b].total_cmp(&p[a]));
+                i.iter()
+                    .take(4)
+                    .map(|&k| format!("{}:{:.3}", k + 1, p[k]))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            };
+            eprintln!(
+                "    full [{}]  gold_A [{}]  gold_B [{}]  fast [{}]",
+                top(full),
+                top(&g.full_prior),
+                top(&g.bench_prior),
+                top(fast)
+            );
+        }
         tv_fa.push(a);
         tv_fb.push(b);
         tv_ab.push(tv(&g.full_prior, &g.bench_prior));

@@ -37,6 +37,19 @@ fn triplets(c: &mut Criterion) {
             })
         });
     }
+    // the full method without the exact C integral and the scene prior (the weights of
+    // the chain alone, the default before they were added)
+    let mut scene = EstimatorParams::default();
+    scene.full.c_importance = false;
+    scene.full.scene_box = None;
+    group.sample_size(20);
+    let mut k = 0usize;
+    group.bench_function(BenchmarkId::from_parameter("full_chain_weights"), |b| {
+        b.iter(|| {
+            k = (k + 1) % pool.len();
+            black_box(estimate(&pool[k], Method::Full, noise, &scene, k as u64).ok())
+        })
+    });
     group.finish();
 }
 
