@@ -64,6 +64,14 @@ pub struct RefineParams {
     pub min_ray_angle_deg: f64,
     /// Floor on σφ and σψ (degrees), so noiseless input still has a finite width.
     pub min_sigma_deg: f64,
+    /// Rounds of variance-component estimation (Förstner): after a solve, the azimuth and
+    /// the heading group each get the factor σ̂² = Σ r²/Σ(1 − hᵢᵢ) over their rows (hᵢᵢ the
+    /// leverages of J(JᵀJ)⁻¹Jᵀ), their σ is inflated by √max(1, σ̂²) and the problem is
+    /// solved again. Headings derived from a filter's poses can be much worse than
+    /// assumed; this lets the data say so. 0 (the default) turns it off: in `bench
+    /// explore` (nbv, 3 seeds) 3 rounds changed observed accuracy by −0.01 (arena), +0.03
+    /// (office) and −0.03 (field).
+    pub variance_components: usize,
 }
 
 impl Default for RefineParams {
@@ -76,6 +84,7 @@ impl Default for RefineParams {
             max_chi2_per_dof: 25.0,
             min_ray_angle_deg: 1.0,
             min_sigma_deg: 0.01,
+            variance_components: 0,
         }
     }
 }
@@ -106,6 +115,9 @@ impl RefineParams {
         }
         if !(self.min_sigma_deg > 0.0 && self.min_sigma_deg.is_finite()) {
             return bad("min_sigma_deg", "must be a finite number > 0");
+        }
+        if self.variance_components > 20 {
+            return bad("variance_components", "must be in 0..=20");
         }
         Ok(())
     }
@@ -230,6 +242,95 @@ impl Problem<'_> {
     }
 }
 
+/// Levenberg–Marquardt from `x`: the optimum, its whitened residuals and Jacobian, and
+/// the iterations used. O(iterations · m · k²).
+fn solve(
+    prob: &Problem<'_>,
+    mut x: DVector<f64>,
+    params: &RefineParams,
+) -> Result<(DVector<f64>, DVector<f64>, DMatrix<f64>, usize), QmapError> {
+    let on_landmark = || QmapError::Degenerate("a camera coincides with a landmark".into());
+    let k = x.len();
+    let mut jac = DMatrix::zeros(prob.rows, k);
+    let mut r = prob.eval(&x, Some(&mut jac)).ok_or_else(on_landmark)?;
+    let mut cost = 0.5 * r.norm_squared();
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    for it in 0..params.max_iterations {
+        iterations = it + 1;
+        let h = jac.tr_mul(&jac);
+        let g = jac.tr_mul(&r);
+        let mut improved = false;
+        for _ in 0..12 {
+            let mut hl = h.clone();
+            for d in 0..k {
+                hl[(d, d)] += lambda * h[(d, d)].max(1e-12);
+            }
+            let Some(ch) = hl.cholesky() else {
+                lambda *= 10.0;
+                continue;
+            };
+            let step = ch.solve(&(-&g));
+            let xn = &x + &step;
+            match prob.eval(&xn, None) {
+                Some(rn) if 0.5 * rn.norm_squared() < cost => {
+                    let cn = 0.5 * rn.norm_squared();
+                    let rel = (cost - cn) / cost.max(1e-300);
+                    x = xn;
+                    r = prob.eval(&x, Some(&mut jac)).ok_or_else(on_landmark)?;
+                    cost = cn;
+                    lambda = (lambda / 10.0).max(1e-12);
+                    // An accepted step with a negligible decrease means convergence.
+                    improved = rel > params.tolerance;
+                    break;
+                }
+                _ => lambda *= 10.0,
+            }
+        }
+        if !improved || cost < 1e-20 {
+            break;
+        }
+    }
+    Ok((x, r, jac, iterations))
+}
+
+/// Förstner's variance factors (azimuth group, heading group) at a solution: Σ r² over a
+/// group's rows divided by its redundancy Σ(1 − hᵢᵢ). `None` when JᵀJ is singular or a
+/// group has (almost) no redundancy. O(m · k²).
+fn variance_factors(
+    prob: &Problem<'_>,
+    jac: &DMatrix<f64>,
+    r: &DVector<f64>,
+) -> Option<(f64, f64)> {
+    let cov = jac.tr_mul(jac).cholesky()?.inverse();
+    let (mut sa, mut ra, mut sh, mut rh) = (0.0, 0.0, 0.0, 0.0);
+    let n = prob.views.len();
+    let mut row = 0;
+    for (i, v) in prob.views.iter().enumerate() {
+        let groups = if v.heading.is_some() && i + 1 < n {
+            4
+        } else {
+            3
+        };
+        for g in 0..groups {
+            let j = jac.row(row);
+            let lev = (j * &cov * j.transpose())[(0, 0)];
+            let red = (1.0 - lev).clamp(0.0, 1.0);
+            if g < 3 {
+                sa += r[row] * r[row];
+                ra += red;
+            } else {
+                sh += r[row] * r[row];
+                rh += red;
+            }
+            row += 1;
+        }
+    }
+    let fa = if ra > 0.5 { sa / ra } else { 1.0 };
+    let fh = if rh > 0.5 { sh / rh } else { 1.0 };
+    (ra > 0.5 || rh > 0.5).then_some((fa, fh))
+}
+
 /// Refine one triplet's views jointly and return the Laplace posterior of C's state.
 ///
 /// `views` are the measurements (a heading on every view but the last links it to the
@@ -343,48 +444,20 @@ pub fn refine_triplet(
         sh,
         rows: m,
     };
-    let on_landmark = || QmapError::Degenerate("a camera coincides with a landmark".into());
-
-    // Levenberg–Marquardt.
-    let mut jac = DMatrix::zeros(m, k);
-    let mut r = prob.eval(&x, Some(&mut jac)).ok_or_else(on_landmark)?;
-    let mut cost = 0.5 * r.norm_squared();
-    let mut lambda = 1e-3;
-    let mut iterations = 0;
-    for it in 0..params.max_iterations {
-        iterations = it + 1;
-        let h = jac.tr_mul(&jac);
-        let g = jac.tr_mul(&r);
-        let mut improved = false;
-        for _ in 0..12 {
-            let mut hl = h.clone();
-            for d in 0..k {
-                hl[(d, d)] += lambda * h[(d, d)].max(1e-12);
-            }
-            let Some(ch) = hl.cholesky() else {
-                lambda *= 10.0;
-                continue;
-            };
-            let step = ch.solve(&(-&g));
-            let xn = &x + &step;
-            match prob.eval(&xn, None) {
-                Some(rn) if 0.5 * rn.norm_squared() < cost => {
-                    let cn = 0.5 * rn.norm_squared();
-                    let rel = (cost - cn) / cost.max(1e-300);
-                    x = xn;
-                    r = prob.eval(&x, Some(&mut jac)).ok_or_else(on_landmark)?;
-                    cost = cn;
-                    lambda = (lambda / 10.0).max(1e-12);
-                    // An accepted step with a negligible decrease means convergence.
-                    improved = rel > params.tolerance;
-                    break;
-                }
-                _ => lambda *= 10.0,
-            }
-        }
-        if !improved || cost < 1e-20 {
+    let mut prob = prob;
+    let (mut x, mut r, mut jac, mut iterations) = solve(&prob, x, params)?;
+    for _ in 0..params.variance_components {
+        let Some((fa, fh)) = variance_factors(&prob, &jac, &r) else {
+            break;
+        };
+        if fa <= 1.0 + 1e-3 && fh <= 1.0 + 1e-3 {
             break;
         }
+        prob.sa *= fa.max(1.0).sqrt();
+        prob.sh *= fh.max(1.0).sqrt();
+        let (x2, r2, j2, it2) = solve(&prob, x, params)?;
+        (x, r, jac) = (x2, r2, j2);
+        iterations += it2;
     }
 
     // Laplace posterior of C.
@@ -521,6 +594,37 @@ mod tests {
         assert!(
             (acc - conf).abs() < 0.12,
             "accuracy {acc} vs confidence {conf}"
+        );
+    }
+
+    #[test]
+    fn variance_components_find_understated_heading_noise() {
+        // Headings 10× noisier than assumed: the re-weighted solution's χ²/dof is close
+        // to 1, the plain one's is not.
+        let (a, b, c, _) = scene(7);
+        let poses: Vec<[f64; 3]> = (0..10)
+            .map(|k| {
+                let t = k as f64 * 0.5;
+                [4.0 * t.cos(), 4.0 * t.sin(), t + 1.6]
+            })
+            .collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let truth_noise = Noise::from_deg(0.5, 5.0);
+        let views = simulate_views(a, b, c, &poses, truth_noise, &mut rng).unwrap();
+        let assumed = Noise::from_deg(0.5, 0.5);
+        let plain = refine_triplet(&views, &poses, assumed, &RefineParams::default(), 1).unwrap();
+        let vce = RefineParams {
+            variance_components: 4,
+            ..RefineParams::default()
+        };
+        let rew = refine_triplet(&views, &poses, assumed, &vce, 1).unwrap();
+        let per = |r: &Refined| r.chi2 / r.dof as f64;
+        assert!(per(&plain) > 1.8, "plain chi2/dof {}", per(&plain));
+        assert!(
+            per(&rew) < 0.5 * per(&plain),
+            "{} vs {}",
+            per(&rew),
+            per(&plain)
         );
     }
 
