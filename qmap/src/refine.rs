@@ -242,13 +242,16 @@ impl Problem<'_> {
     }
 }
 
+/// A solution: the unknowns, their whitened residuals and Jacobian, the iterations used.
+type Solution = (DVector<f64>, DVector<f64>, DMatrix<f64>, usize);
+
 /// Levenberg–Marquardt from `x`: the optimum, its whitened residuals and Jacobian, and
 /// the iterations used. O(iterations · m · k²).
 fn solve(
     prob: &Problem<'_>,
     mut x: DVector<f64>,
     params: &RefineParams,
-) -> Result<(DVector<f64>, DVector<f64>, DMatrix<f64>, usize), QmapError> {
+) -> Result<Solution, QmapError> {
     let on_landmark = || QmapError::Degenerate("a camera coincides with a landmark".into());
     let k = x.len();
     let mut jac = DMatrix::zeros(prob.rows, k);
