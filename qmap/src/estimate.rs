@@ -70,12 +70,13 @@
 //!
 //!   Checked against an independent reference posterior (`qmap/tests/gold.rs`:
 //!   pushforward importance sampling over all 11 unknowns of the 3-view problem, every
-//!   exact root of the noiseless system weighted by prior / |det J|): on the first 100
-//!   bench trials the median total-variation distance to the reference under the bench
-//!   prior is 0.037 (the reference's own Monte-Carlo error 0.019); without these two
-//!   corrections it was 0.070, with a mean of 0.114 against 0.065 now. On the bench
-//!   (300 trials, 2°/5°) they lower the median DMSE from 0.399 to 0.368 and the Brier
-//!   score from 0.414 to 0.383 (the exact posterior's: 0.402 and 0.370). The result is
+//!   exact root of the noiseless system weighted by prior / |det J|): over the 300
+//!   bench trials (2°/5°) the total-variation distance to the reference under the bench
+//!   prior has median 0.040 and mean 0.067 (without these two corrections 0.077 and
+//!   0.122; with `draws` = 256, 0.026 and 0.048, at the reference's own Monte-Carlo
+//!   error). On the bench they lower the median DMSE from 0.399 to 0.368 and the Brier
+//!   score from 0.414 to 0.383; the exact posterior itself has median DMSE 0.402 and
+//!   Brier 0.370 (256 draws: 0.391 and 0.371). The result is
 //!   calibrated (see [`MethodSummary::reliability`]); it is broader than the fast
 //!   method's because the fast method ignores the noise propagated into C.
 //! * [`Method::Fast`] — geometry only: the measured values define a single locus chain, no
@@ -2176,6 +2177,32 @@ mod tests {
         for k in 0..NUM_STATES {
             assert!((same.distribution.probs()[k] - d1.probs()[k]).abs() < 1e-9);
         }
+    }
+
+    #[test]
+    fn scene_prior_symmetries_and_decay() {
+        let rot = scene_rotations(16);
+        let pts = [[0.7, 1.9], [-1.2, 0.3], [0.4, -0.8], [-0.3, 2.2]];
+        let lp = log_scene_prior(&pts, [6.0, 7.0], &rot);
+        assert!(lp.is_finite());
+        // mirror x → −x and the swap of A and B (x, y) → (−x, 1 − y) leave it unchanged
+        let mirror: Vec<[f64; 2]> = pts.iter().map(|p| [-p[0], p[1]]).collect();
+        let swap: Vec<[f64; 2]> = pts.iter().map(|p| [-p[0], 1.0 - p[1]]).collect();
+        for q in [&mirror, &swap] {
+            let l = log_scene_prior(q, [6.0, 7.0], &rot);
+            assert!((l - lp).abs() < 1e-9, "{l} vs {lp}");
+        }
+        // scale invariance of the box: [6, 7] and [12, 14] differ by a constant only
+        let far = [pts[0], pts[1], pts[2], [9.0, -7.0]];
+        let d1 = log_scene_prior(&far, [6.0, 7.0], &rot) - lp;
+        let d2 =
+            log_scene_prior(&far, [12.0, 14.0], &rot) - log_scene_prior(&pts, [12.0, 14.0], &rot);
+        assert!((d1 - d2).abs() < 1e-9, "{d1} vs {d2}");
+        // a point far from the others is much less likely (decay ~ distance^-(2n+1))
+        assert!(d1 < -5.0, "{d1}");
+        let mid = [pts[0], pts[1], pts[2], [3.0, -2.0]];
+        let dm = log_scene_prior(&mid, [6.0, 7.0], &rot) - lp;
+        assert!(dm < 0.0 && dm > d1, "{dm} {d1}");
     }
 
     #[test]

@@ -29,6 +29,21 @@
 //!   points. So p_B(x) ∝ ∫dρ ∫ds s⁹ (W − s·a)₊ (H − s·b)₊, the s-integral in closed form,
 //!   the ρ-integral by a 360-point midpoint rule. This is the Bayes posterior of the bench:
 //!   no estimator has a lower expected Brier score on it.
+//!
+//! Measured (300 trials, 2°/5°, 2500 draws; the reference's split-half TV 0.031):
+//!
+//! | posterior | median DMSE | median entropy | Brier | log score | accuracy |
+//! |---|---|---|---|---|---|
+//! | reference, prior B (bench) | 0.402 | 0.686 | 0.370 | −0.676 | 0.720 |
+//! | reference, prior A (full's former prior) | 0.478 | 0.680 | 0.439 | −0.819 | 0.660 |
+//! | full (default) | 0.368 | 0.642 | 0.383 | −0.741 | 0.717 |
+//! | full, 256 draws | 0.391 | 0.673 | 0.371 | −0.689 | 0.727 |
+//! | full before the exact C integral and scene prior | 0.399 | 0.644 | 0.414 | −0.838 | 0.690 |
+//! | fast | 0.196 | 0.033 | 0.582 | −2.586 | 0.647 |
+//!
+//! TV(full, reference B): median 0.040, mean 0.067 (before: 0.077, 0.122; 256 draws:
+//! 0.026, 0.048). The exact posterior's median DMSE is 0.40: the seed's 0.16 is not a
+//! property of a calibrated posterior on these scenarios.
 
 // `!(x > 0.0)` is used on purpose: it is also true for NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
