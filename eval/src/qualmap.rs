@@ -17,9 +17,13 @@
 //! triplet is solved jointly by `qmap::refine` (Levenberg–Marquardt over all camera poses
 //! and C in the AB frame, from the bearings and headings only; the pose estimates just
 //! start the solver) and its Laplace posterior gives the state distribution. Where the
-//! refinement refuses (rays too parallel to start, contradictory views) — and always with
-//! `refine` off — the chain estimator `method` of `qmap::estimate` runs on the same views.
-//! A triplet is re-estimated only when its chosen views change; the triplets touched by
+//! refinement refuses (rays too parallel to start, views that do not determine C,
+//! contradictory views) the triplet keeps its previous estimate, if any, and waits for
+//! better views; with `chain_fallback` the chain estimator `method` of `qmap::estimate`
+//! answers instead (off by default: on such view sets it is confidently wrong — `bench
+//! explore`, nbv, 3 seeds: office observed accuracy 0.55 with it, 0.72 without; arena
+//! 0.949 / 0.950; field 0.885 / 0.866). With `refine` off the chain method is used
+//! throughout. A triplet is re-estimated only when its chosen views change; the triplets touched by
 //! one keyframe are estimated in parallel (each with its own seed, so the result does not
 //! depend on the thread count).
 //!
@@ -46,12 +50,16 @@ use crate::sim::wrap_angle;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct QualMapParams {
-    /// Single-triplet chain method used live when `refine` is off or refuses.
+    /// Single-triplet chain method used live when `refine` is off (or refuses, with
+    /// `chain_fallback`).
     pub method: EstMethod,
     /// Solve each triplet jointly with `qmap::refine` (Laplace posterior).
     pub refine: bool,
     /// Parameters of the joint refinement.
     pub refine_params: RefineParams,
+    /// With `refine`: run the chain `method` on the views the refinement refuses (see the
+    /// module documentation; off by default).
+    pub chain_fallback: bool,
     /// Azimuth noise assumed by the estimator (degrees).
     pub azimuth_noise_deg: f64,
     /// Heading noise assumed by the estimator (degrees).
@@ -75,6 +83,7 @@ impl Default for QualMapParams {
             method: EstMethod::Fast,
             refine: true,
             refine_params: RefineParams::default(),
+            chain_fallback: false,
             azimuth_noise_deg: 1.0,
             heading_noise_deg: 3.0,
             max_views: 20,
@@ -294,11 +303,15 @@ impl QualMap {
                 } else {
                     None
                 };
-                let d = refined.or_else(|| {
-                    estimate(&views, params.method, noise, &est_params, seed)
-                        .ok()
-                        .map(|e| e.distribution)
-                });
+                let d = if params.refine && !params.chain_fallback {
+                    refined
+                } else {
+                    refined.or_else(|| {
+                        estimate(&views, params.method, noise, &est_params, seed)
+                            .ok()
+                            .map(|e| e.distribution)
+                    })
+                };
                 (t, d)
             })
             .collect();
