@@ -252,6 +252,19 @@ fn bench_explore_bad_input_exits_2() {
         &["bench", "explore", "--max-steps", "0", "--out", o],
         "--max-steps",
     );
+    let p = tmp.path().join("p.json");
+    std::fs::write(&p, r#"{"qualmap": {"max_views": 0}}"#).unwrap();
+    assert_exit2(
+        &[
+            "bench",
+            "explore",
+            "--params",
+            p.to_str().unwrap(),
+            "--out",
+            o,
+        ],
+        "max_views",
+    );
 }
 
 #[test]

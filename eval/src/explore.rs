@@ -220,6 +220,7 @@ impl ExploreParams {
         if !(0.0..=1.0).contains(&self.known_isc) {
             return Err(EvalError::param("known_isc", "must be in [0, 1]"));
         }
+        self.qualmap.validate()?;
         self.sim.validate()
     }
 }

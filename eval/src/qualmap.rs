@@ -95,6 +95,41 @@ impl Default for QualMapParams {
     }
 }
 
+impl QualMapParams {
+    /// Check every field; returns the chain estimator's parameters these imply.
+    pub fn validate(&self) -> Result<EstimatorParams, EvalError> {
+        if self.max_views < 1 || self.max_views > qmap::estimate::MAX_VIEWS {
+            return Err(EvalError::param("qualmap.max_views", "must be in 1..=64"));
+        }
+        if self.min_views < 1 {
+            return Err(EvalError::param("qualmap.min_views", "must be at least 1"));
+        }
+        if !(self.min_baseline.is_finite() && self.min_baseline >= 0.0) {
+            return Err(EvalError::param(
+                "qualmap.min_baseline",
+                "must be non-negative and finite",
+            ));
+        }
+        for (f, v) in [
+            ("qualmap.azimuth_noise_deg", self.azimuth_noise_deg),
+            ("qualmap.heading_noise_deg", self.heading_noise_deg),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(EvalError::param(f, "must be non-negative and finite"));
+            }
+        }
+        let mut est_params = EstimatorParams::default();
+        est_params.fast.sigma_scale = self.fast_sigma_scale;
+        est_params
+            .validate()
+            .map_err(|e| EvalError::param("qualmap.fast_sigma_scale", e.to_string()))?;
+        self.refine_params
+            .validate()
+            .map_err(|e| EvalError::param("qualmap.refine_params", e.to_string()))?;
+        Ok(est_params)
+    }
+}
+
 /// One estimation job: the triplet, its chosen views, their pose estimates, its seed.
 type Job = (TripletId, Vec<View>, Vec<[f64; 3]>, u64);
 
@@ -184,18 +219,7 @@ pub struct QualMap {
 impl QualMap {
     /// An empty map. `seed` seeds the estimators (each triplet derives its own).
     pub fn new(params: QualMapParams, seed: u64) -> Result<QualMap, EvalError> {
-        if params.max_views < 1 || params.max_views > qmap::estimate::MAX_VIEWS {
-            return Err(EvalError::param("qualmap.max_views", "must be in 1..=64"));
-        }
-        let mut est_params = EstimatorParams::default();
-        est_params.fast.sigma_scale = params.fast_sigma_scale;
-        est_params
-            .validate()
-            .map_err(|e| EvalError::param("qualmap.fast_sigma_scale", e.to_string()))?;
-        params
-            .refine_params
-            .validate()
-            .map_err(|e| EvalError::param("qualmap.refine_params", e.to_string()))?;
+        let est_params = params.validate()?;
         Ok(QualMap {
             params,
             est_params,
