@@ -8,8 +8,8 @@
 //! update (`planner::belief`). Every `scan_every` ticks the scan, placed with the pose
 //! estimate, updates the known obstacle surfaces and the coverage grid; every
 //! `keyframe_distance` metres (or `keyframe_rotation` radians) the camera's azimuths
-//! become a keyframe of the qualitative map (one incremental single-triplet estimator
-//! per canonical triplet). The loop re-plans when the goal is reached, when new surfaces
+//! become a keyframe of the qualitative map (views pooled per canonical triplet and
+//! solved jointly, see [`crate::qualmap`]). The loop re-plans when the goal is reached, when new surfaces
 //! block the rest of the path (or the safety check stopped the robot), on a period, or
 //! when the robot makes no progress; at each decision the qualitative map is propagated
 //! (composition to unseen triplets), the roadmap is repaired where surfaces changed, and

@@ -11,8 +11,9 @@
 //! - [`geom`]: independent exact planar geometry used to validate worlds and to audit
 //!   trajectories for collisions.
 //! - [`explore`]: the closed loop — simulator → EKF belief (`planner::belief`) →
-//!   keyframe views into one incremental single-triplet estimator per canonical triplet
-//!   ([`qualmap`], `qmap::estimate`) and greedy composition to unseen triplets
+//!   keyframe views pooled per canonical triplet, a spread-out subset of them solved
+//!   jointly with its Laplace posterior ([`qualmap`], `qmap::refine`) and greedy
+//!   composition to unseen triplets
 //!   (`qmap::graph`) → obstacle surfaces from scans ([`surfaces`]) and a coverage grid
 //!   ([`coverage`]) → a [`explore::Policy`] decision (`nbv` = `planner::nbv` in [`nbv`];
 //!   `frontier`; `random`) → PRM path (`topo_graph::prm`) → regulated pure pursuit
