@@ -1242,6 +1242,31 @@ pub struct Estimate {
     pub hypotheses: usize,
 }
 
+impl Estimate {
+    /// Normalise state weights of C and of every camera into an estimate; `what` names
+    /// the weighted items in the error when all weight is zero. O(20·n).
+    fn from_weights(
+        w: &[f64; NUM_STATES],
+        cams: &[[f64; NUM_STATES]],
+        hypotheses: usize,
+        what: &str,
+    ) -> Result<Estimate, QmapError> {
+        let distribution = Dist::from_weights(w)
+            .map_err(|_| QmapError::Degenerate(format!("no {what} carries probability mass")))?;
+        let camera_states = cams
+            .iter()
+            .map(|c| Dist::from_weights(c))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|_| QmapError::Degenerate(format!("no camera {what} carries mass")))?;
+        Ok(Estimate {
+            map_state: distribution.argmax(),
+            distribution,
+            camera_states,
+            hypotheses,
+        })
+    }
+}
+
 /// Incremental single-triplet estimator: add views one at a time; the distribution is
 /// available after each. All randomness comes from a `ChaCha8Rng` seeded at construction,
 /// so the same views and seed give the same output.
@@ -1583,19 +1608,7 @@ impl TripletEstimator {
                 w[classify_frame(h.fit.c[0], h.fit.c[1]).index()] += wt;
             }
         }
-        let distribution = Dist::from_weights(&w)
-            .map_err(|_| QmapError::Degenerate("no survivor carries probability mass".into()))?;
-        let camera_states = cams
-            .iter()
-            .map(|c| Dist::from_weights(c))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|_| QmapError::Degenerate("no camera survivor carries mass".into()))?;
-        Ok(Estimate {
-            map_state: distribution.argmax(),
-            distribution,
-            camera_states,
-            hypotheses: tree.len(),
-        })
+        Estimate::from_weights(&w, &cams, tree.len(), "survivor")
     }
 
     fn extend_chains(
@@ -1862,19 +1875,7 @@ impl TripletEstimator {
                 cams[kk][classify_frame(q.p[0], q.p[1]).index()] += wt;
             }
         }
-        let distribution = Dist::from_weights(&w)
-            .map_err(|_| QmapError::Degenerate("no hypothesis carries probability mass".into()))?;
-        let camera_states = cams
-            .iter()
-            .map(|c| Dist::from_weights(c))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|_| QmapError::Degenerate("no camera hypothesis carries mass".into()))?;
-        Ok(Estimate {
-            map_state: distribution.argmax(),
-            distribution,
-            camera_states,
-            hypotheses: count,
-        })
+        Estimate::from_weights(&w, &cams, count, "hypothesis")
     }
 
     fn chain_estimate(
@@ -1935,19 +1936,7 @@ impl TripletEstimator {
                 }
             }
         }
-        let distribution = Dist::from_weights(&w)
-            .map_err(|_| QmapError::Degenerate("no hypothesis carries probability mass".into()))?;
-        let camera_states = cams
-            .iter()
-            .map(|c| Dist::from_weights(c))
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|_| QmapError::Degenerate("no camera hypothesis carries mass".into()))?;
-        Ok(Estimate {
-            map_state: distribution.argmax(),
-            distribution,
-            camera_states,
-            hypotheses: count,
-        })
+        Estimate::from_weights(&w, &cams, count, "hypothesis")
     }
 
     /// One view alone (baseline): (C distribution, camera distribution).

@@ -410,15 +410,9 @@ impl TripletGraph {
         self.model_with(&[])
     }
 
-    fn model_with(&self, extra: &[(TripletId, Dist)]) -> Result<Model, QmapError> {
-        let mut m = Model::new(NUM_STATES);
-        for &n in &self.triplets {
-            m.add_var(self.triplet(n).2.map(|d| &d.probs()[..]))?;
-        }
-        for (id, d) in extra {
-            let v = self.var(*id).ok_or(QmapError::UnknownTriplet(*id))?;
-            m.set_prior(v as usize, Some(&d.probs()[..]))?;
-        }
+    /// Add the default composition table as a potential of `m` and one factor per
+    /// composition node (variables = triplet indices). `O(F)`.
+    fn add_compositions(&self, m: &mut Model) -> Result<(), QmapError> {
         let comp = m.add_potential(default_table().potential())?;
         for &f in &self.factors {
             if let GNode::Composition { vars } = &self.graph[f] {
@@ -428,6 +422,19 @@ impl TripletGraph {
                 )?;
             }
         }
+        Ok(())
+    }
+
+    fn model_with(&self, extra: &[(TripletId, Dist)]) -> Result<Model, QmapError> {
+        let mut m = Model::new(NUM_STATES);
+        for &n in &self.triplets {
+            m.add_var(self.triplet(n).2.map(|d| &d.probs()[..]))?;
+        }
+        for (id, d) in extra {
+            let v = self.var(*id).ok_or(QmapError::UnknownTriplet(*id))?;
+            m.set_prior(v as usize, Some(&d.probs()[..]))?;
+        }
+        self.add_compositions(&mut m)?;
         if !self.links.is_empty() {
             let tables = default_perm_tables();
             let mut pot_of: HashMap<Perm, u32> = HashMap::new();
@@ -511,15 +518,7 @@ impl TripletGraph {
         for _ in &self.triplets {
             m.add_var(None)?;
         }
-        let comp = m.add_potential(default_table().potential())?;
-        for &f in &self.factors {
-            if let GNode::Composition { vars } = &self.graph[f] {
-                m.add_factor(
-                    &[vars[0] as usize, vars[1] as usize, vars[2] as usize],
-                    comp,
-                )?;
-            }
-        }
+        self.add_compositions(&mut m)?;
         Ok(decay(&m, &init, alpha)?.level)
     }
 }

@@ -235,34 +235,14 @@ impl Potential {
                 (others[1], others[0])
             };
             let input = inputs[g].unwrap_or(&[]);
-            let s = &self.axis_sum[u]; // matrix over (g, target) in increasing axis order
-            if g < target {
-                for (x, &w) in input.iter().enumerate().take(n) {
-                    if w != 0.0 {
-                        axpy(out, w, &s[x * n..(x + 1) * n]);
-                    }
-                }
-            } else {
-                for (y, o) in out.iter_mut().enumerate().take(n) {
-                    *o = dot(&s[y * n..(y + 1) * n], input);
-                }
-            }
+            // matrix over (g, target) in increasing axis order
+            mat_vec(out, &self.axis_sum[u], n, input, g < target);
             return;
         }
         let d = &self.dense;
         if self.arity == 2 {
             let input = inputs[others[0]].unwrap_or(&[]);
-            if target == 1 {
-                for (i, &w) in input.iter().enumerate().take(n) {
-                    if w != 0.0 {
-                        axpy(out, w, &d[i * n..(i + 1) * n]);
-                    }
-                }
-            } else {
-                for (i, o) in out.iter_mut().enumerate().take(n) {
-                    *o = dot(&d[i * n..(i + 1) * n], input);
-                }
-            }
+            mat_vec(out, d, n, input, target == 1);
             return;
         }
         let none: &[f64] = &[];
@@ -416,6 +396,24 @@ fn rows_dot_fixed<const M: usize>(d: &[f64], w: &[f64], c: &[f64], target0: bool
 fn axpy(out: &mut [f64], w: f64, x: &[f64]) {
     for (o, &v) in out.iter_mut().zip(x) {
         *o += w * v;
+    }
+}
+
+/// `out` from the row-major n×n matrix `m` and `input`: with `input_on_rows`,
+/// `out += Σ_x input_x · m[x, ·]` (skipping zero weights); otherwise `out[y] = m[y, ·] ·
+/// input`. O(n²).
+#[inline]
+fn mat_vec(out: &mut [f64], m: &[f64], n: usize, input: &[f64], input_on_rows: bool) {
+    if input_on_rows {
+        for (x, &w) in input.iter().enumerate().take(n) {
+            if w != 0.0 {
+                axpy(out, w, &m[x * n..(x + 1) * n]);
+            }
+        }
+    } else {
+        for (y, o) in out.iter_mut().enumerate().take(n) {
+            *o = dot(&m[y * n..(y + 1) * n], input);
+        }
     }
 }
 
