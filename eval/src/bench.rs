@@ -16,7 +16,7 @@ use crate::explore::{ExploreParams, PolicyKind, run_exploration};
 use crate::plot::Series;
 use crate::record::{RunRecord, StepRecord, isc_at_length};
 use crate::sim::audit_collisions;
-use crate::world::{Pose, World};
+use crate::world::World;
 
 /// One run's figures.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -66,15 +66,7 @@ pub struct BenchRun {
 impl BenchRun {
     /// Figures of a finished run.
     pub fn from_record(world: &World, rec: &RunRecord) -> BenchRun {
-        let traj: Vec<Pose> = rec
-            .trajectory
-            .iter()
-            .map(|p| Pose {
-                x: p[0],
-                y: p[1],
-                theta: p[2],
-            })
-            .collect();
+        let traj = rec.trajectory_poses();
         let f = &rec.final_score;
         let mut curve: Vec<(f64, f64, f64)> = rec
             .steps

@@ -276,12 +276,12 @@ impl QualMap {
             for j in (i + 1)..ids.len() {
                 for k in (j + 1)..ids.len() {
                     let t = [ids[i], ids[j], ids[k]];
-                    let seed = self.seed.wrapping_mul(0x9E37_79B9_7F4A_7C15)
-                        ^ ((t[0] as u64) << 42 | (t[1] as u64) << 21 | t[2] as u64);
-                    let track = self.tracks.entry(t).or_insert(TripletTrack {
+                    let base = self.seed;
+                    let track = self.tracks.entry(t).or_insert_with(|| TripletTrack {
                         pool: Vec::new(),
                         chosen: Vec::new(),
-                        seed,
+                        seed: base.wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                            ^ ((t[0] as u64) << 42 | (t[1] as u64) << 21 | t[2] as u64),
                     });
                     if track.pool.len() >= qmap::estimate::MAX_VIEWS {
                         continue;

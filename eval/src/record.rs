@@ -18,7 +18,7 @@ use qmap::edc::State;
 use serde::{Deserialize, Serialize};
 
 use crate::error::EvalError;
-use crate::world::World;
+use crate::world::{Pose, World};
 
 /// Where a triplet's estimate came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
@@ -166,6 +166,20 @@ pub struct RunRecord {
     pub tfg_vertices: usize,
     /// Wall time of the whole run (ms).
     pub elapsed_ms: f64,
+}
+
+impl RunRecord {
+    /// The true trajectory as poses (for the collision audit and path length). O(ticks).
+    pub fn trajectory_poses(&self) -> Vec<Pose> {
+        self.trajectory
+            .iter()
+            .map(|p| Pose {
+                x: p[0],
+                y: p[1],
+                theta: p[2],
+            })
+            .collect()
+    }
 }
 
 /// All canonical triplets `[a, b, c]`, `a < b < c`, of the world's landmark ids, in

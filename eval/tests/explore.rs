@@ -6,7 +6,7 @@ use eval::explore::{
 };
 use eval::record::{RunRecord, Source, score_estimates, truth_table};
 use eval::sim::audit_collisions;
-use eval::world::{Pose, World};
+use eval::world::World;
 
 fn short() -> ExploreParams {
     ExploreParams {
@@ -23,15 +23,7 @@ fn check_invariants(world: &World, rec: &RunRecord) {
         "trajectory = ticks + 1 poses"
     );
     assert_eq!(rec.world, world.name);
-    let traj: Vec<Pose> = rec
-        .trajectory
-        .iter()
-        .map(|p| Pose {
-            x: p[0],
-            y: p[1],
-            theta: p[2],
-        })
-        .collect();
+    let traj = rec.trajectory_poses();
     assert_eq!(audit_collisions(world, &traj).len(), rec.collisions);
     let driven = eval::sim::trajectory_length(&traj);
     assert!((driven - rec.path_length).abs() < 1e-6 * (1.0 + driven));

@@ -4,34 +4,18 @@ use criterion::{Criterion, criterion_group, criterion_main};
 use planner::focused::{RelaxationSettings, greedy_select, relaxation_bound};
 use planner::focused_bench::random_bearing_instance;
 use planner::gain::{GainContext, belief_landmarks};
-use planner::nbv::{NbvParams, PlanContext, decide};
+use planner::nbv::{NbvParams, decide};
 use planner::scenario::random_scenario;
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
 use std::hint::black_box;
-use topo_graph::prm::Prm;
-use topo_graph::{DiscChecker, Point};
 
 fn nbv_decision(c: &mut Criterion) {
     for n in [10usize, 20] {
         let sc = random_scenario(n, 0).unwrap();
         let params = NbvParams::default();
-        let checker = DiscChecker::new(&sc.obstacles, params.robot_radius).unwrap();
-        let b = sc.bounds;
-        let mut prm = Prm::build(
-            &checker,
-            Point::new(b[0], b[1]),
-            Point::new(b[2], b[3]),
-            params.prm.clone(),
-        )
-        .unwrap();
-        let ctx = PlanContext {
-            belief: &sc.belief,
-            map: &sc.map,
-            obstacles: &sc.obstacles,
-            frontiers: &sc.frontiers,
-            bounds: sc.bounds,
-        };
+        let mut prm = sc.roadmap(&params).unwrap();
+        let ctx = sc.context();
         let d = decide(&ctx, &mut prm, &params).unwrap();
         eprintln!(
             "nbv {n} landmarks: {} candidates, {} reachable",

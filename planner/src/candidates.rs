@@ -151,18 +151,22 @@ pub fn generate(
     out
 }
 
-/// Price candidates with one PRM cost map (from `robot`), dropping unreachable ones.
+/// Price candidates with one PRM cost map (from `robot`): the reachable ones, in input
+/// order, with their path cost set (the input is left as it is, so it can be priced again
+/// on a grown roadmap).
 pub fn price(
-    candidates: Vec<Candidate>,
+    candidates: &[Candidate],
     map: &topo_graph::prm::CostMap,
     checker: &(dyn ValidityChecker + Sync),
 ) -> Vec<Candidate> {
     candidates
-        .into_par_iter()
-        .filter_map(|mut c| {
+        .par_iter()
+        .filter_map(|c| {
             let cost = map.cost_to(checker, Point::new(c.pose.x, c.pose.y))?;
-            c.path_cost = cost;
-            Some(c)
+            Some(Candidate {
+                path_cost: cost,
+                ..*c
+            })
         })
         .collect()
 }

@@ -255,7 +255,7 @@ pub fn decide(
     let mut cost_map = prm
         .cost_map(&checker, Point::new(robot.x, robot.y))
         .map_err(|e| PlannerError::Topo(e.to_string()))?;
-    let mut priced = price(cands.clone(), &cost_map, &checker);
+    let mut priced = price(&cands, &cost_map, &checker);
     // A roadmap that reaches few of the candidates (e.g. a room whose doorway lost its
     // edges when new surfaces appeared) is grown and searched again.
     for _ in 0..params.grow_rounds {
@@ -268,7 +268,7 @@ pub fn decide(
         cost_map = prm
             .cost_map(&checker, Point::new(robot.x, robot.y))
             .map_err(|e| PlannerError::Topo(e.to_string()))?;
-        priced = price(cands.clone(), &cost_map, &checker);
+        priced = price(&cands, &cost_map, &checker);
     }
     let cands = priced;
     if cands.is_empty() {

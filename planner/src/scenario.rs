@@ -6,10 +6,12 @@ use crate::candidates::Frontier;
 use crate::error::PlannerError;
 use crate::gain::TripletMap;
 use crate::geom::{Pose2, dist, wrap_angle};
+use crate::nbv::{NbvParams, PlanContext};
 use nalgebra::Matrix3;
 use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
-use topo_graph::{ObstacleSet, Point};
+use topo_graph::prm::Prm;
+use topo_graph::{DiscChecker, ObstacleSet, Point};
 
 /// A map state to plan from.
 pub struct Scenario {
@@ -25,6 +27,35 @@ pub struct Scenario {
     pub bounds: [f64; 4],
     /// True landmark positions.
     pub landmarks: Vec<(u32, [f64; 2])>,
+}
+
+impl Scenario {
+    /// The planning context of the scenario (its belief, triplet map, obstacles,
+    /// frontiers and bounds). O(1).
+    pub fn context(&self) -> PlanContext<'_> {
+        PlanContext {
+            belief: &self.belief,
+            map: &self.map,
+            obstacles: &self.obstacles,
+            frontiers: &self.frontiers,
+            bounds: self.bounds,
+        }
+    }
+
+    /// A roadmap over the scenario's bounds for a robot disc of `params.robot_radius`,
+    /// built with `params.prm`. Cost of [`Prm::build`].
+    pub fn roadmap(&self, params: &NbvParams) -> Result<Prm, PlannerError> {
+        let topo = |e: topo_graph::TopoError| PlannerError::Topo(e.to_string());
+        let checker = DiscChecker::new(&self.obstacles, params.robot_radius).map_err(topo)?;
+        let b = self.bounds;
+        Prm::build(
+            &checker,
+            Point::new(b[0], b[1]),
+            Point::new(b[2], b[3]),
+            params.prm.clone(),
+        )
+        .map_err(topo)
+    }
 }
 
 /// Build a scenario from given landmarks and obstacle polygons: the robot at `start` has

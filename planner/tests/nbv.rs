@@ -152,30 +152,14 @@ fn host_pose_and_bad_input() {
 #[test]
 fn decision_marks_the_stage_of_each_ranked_candidate() {
     use planner::gain::GainStage;
-    use planner::nbv::{NbvParams, PlanContext, decide};
+    use planner::nbv::{NbvParams, decide};
     use planner::scenario::random_scenario;
-    use topo_graph::prm::Prm;
-    use topo_graph::{DiscChecker, Point};
     let sc = random_scenario(10, 3).unwrap();
     let mut params = NbvParams::default();
     params.gain.rescore_top = 4;
     params.report_top = 12;
-    let checker = DiscChecker::new(&sc.obstacles, params.robot_radius).unwrap();
-    let b = sc.bounds;
-    let mut prm = Prm::build(
-        &checker,
-        Point::new(b[0], b[1]),
-        Point::new(b[2], b[3]),
-        params.prm.clone(),
-    )
-    .unwrap();
-    let ctx = PlanContext {
-        belief: &sc.belief,
-        map: &sc.map,
-        obstacles: &sc.obstacles,
-        frontiers: &sc.frontiers,
-        bounds: sc.bounds,
-    };
+    let mut prm = sc.roadmap(&params).unwrap();
+    let ctx = sc.context();
     let d = decide(&ctx, &mut prm, &params).unwrap();
     assert!(d.ranked.len() > 4);
     let stages: Vec<GainStage> = d.ranked.iter().map(|c| c.gain.stage).collect();

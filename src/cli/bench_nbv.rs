@@ -5,12 +5,10 @@
 use super::{CliError, CliResult, emit_json};
 use planner::Pose2;
 use planner::gain::GainStage;
-use planner::nbv::{NbvParams, PlanContext, decide};
+use planner::nbv::{NbvParams, decide};
 use planner::scenario::{Scenario, random_scenario, scenario_from};
 use serde::Serialize;
 use std::path::PathBuf;
-use topo_graph::prm::Prm;
-use topo_graph::{DiscChecker, Point};
 
 /// Arguments of this subcommand.
 #[derive(Debug, clap::Args)]
@@ -61,22 +59,8 @@ fn internal(e: impl std::fmt::Display) -> CliError {
 
 fn time_row(sc: &Scenario, repeats: usize, params: &NbvParams) -> Result<Row, CliError> {
     let params = params.clone();
-    let checker = DiscChecker::new(&sc.obstacles, params.robot_radius).map_err(internal)?;
-    let b = sc.bounds;
-    let mut prm = Prm::build(
-        &checker,
-        Point::new(b[0], b[1]),
-        Point::new(b[2], b[3]),
-        params.prm.clone(),
-    )
-    .map_err(internal)?;
-    let ctx = PlanContext {
-        belief: &sc.belief,
-        map: &sc.map,
-        obstacles: &sc.obstacles,
-        frontiers: &sc.frontiers,
-        bounds: sc.bounds,
-    };
+    let mut prm = sc.roadmap(&params).map_err(internal)?;
+    let ctx = sc.context();
     // Warm-up (validates the PRM edges once, as a running planner would have).
     let first = decide(&ctx, &mut prm, &params).map_err(|e| CliError::NoSolution(e.to_string()))?;
     let mut times = Vec::new();

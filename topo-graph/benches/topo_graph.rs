@@ -14,52 +14,10 @@ use topo_graph::prm::{Prm, PrmParams};
 use topo_graph::tfg::{Tfg, TfgParams};
 use topo_graph::visibility::{VisibilityGraph, VisibilityParams};
 
-struct World {
-    name: String,
-    obstacles: ObstacleSet,
-    radius: f64,
-    bounds: [f64; 4],
-}
+#[path = "../tests/worlds.rs"]
+mod worlds;
+use worlds::{TestWorld as World, builtin_worlds as builtin};
 
-fn parse_world(text: &str) -> World {
-    let v: serde_json::Value = serde_json::from_str(text).expect("world json");
-    let f = |x: &serde_json::Value| x.as_f64().expect("number");
-    let b: Vec<f64> = v["bounds"].as_array().unwrap().iter().map(f).collect();
-    let mut o = ObstacleSet::new();
-    o.set_bounds(b[0], b[1], b[2], b[3]).unwrap();
-    for ob in v["obstacles"].as_array().unwrap() {
-        let pts: Vec<Point> = ob["polygon"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|p| Point::new(f(&p[0]), f(&p[1])))
-            .collect();
-        o.add_polygon(&pts).unwrap();
-    }
-    for l in v["landmarks"].as_array().unwrap() {
-        o.add_circle(Point::new(f(&l["x"]), f(&l["y"])), f(&l["radius"]))
-            .unwrap();
-    }
-    World {
-        name: v["name"].as_str().unwrap_or("?").to_string(),
-        obstacles: o,
-        radius: v["robot"]["radius"].as_f64().unwrap_or(0.2),
-        bounds: [b[0], b[1], b[2], b[3]],
-    }
-}
-
-fn builtin() -> Vec<World> {
-    [
-        include_str!("../../eval/worlds/arena.json"),
-        include_str!("../../eval/worlds/office.json"),
-        include_str!("../../eval/worlds/field.json"),
-    ]
-    .iter()
-    .map(|t| parse_world(t))
-    .collect()
-}
-
-/// `n` random axis-aligned boxes and circles in a 20 x 20 m square.
 fn synthetic(n: usize, seed: u64) -> World {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut o = ObstacleSet::new();
