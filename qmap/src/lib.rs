@@ -35,7 +35,12 @@
 //! instead minimises the whitened residuals of every azimuth and heading over all camera
 //! poses and C at once (Levenberg–Marquardt in the AB frame, started from rough poses such
 //! as odometry), and reads the state distribution off the Laplace posterior of C, its
-//! covariance inflated by the variance factor χ²/dof when that exceeds 1.
+//! covariance inflated by the variance factor χ²/dof when that exceeds 1. When the host
+//! knows its camera poses metrically (a filter's estimate with covariance),
+//! [`refine::refine_triplet_posed`] uses them as priors — the whole relative motion
+//! instead of only the heading of each move — and, from a depth camera, each view's range
+//! to A, B and C; it solves for the poses and the three landmarks in the host's frame and
+//! samples the joint Laplace posterior of (A, B, C).
 //!
 //! ```
 //! use qmap::estimate::{EstimatorParams, Method, Noise, TripletEstimator, simulate_views};

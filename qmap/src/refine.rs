@@ -35,6 +35,9 @@
 // `!(x > 0.0)` is used on purpose: it is also true for NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+mod posed;
+pub use posed::{PosePrior, refine_triplet_posed};
+
 use crate::dist::Dist;
 use crate::edc::{Frame, NUM_STATES, classify_frame};
 use crate::error::QmapError;
@@ -189,6 +192,25 @@ struct Problem<'a> {
     rows: usize,
 }
 
+/// A whitened least-squares problem for [`solve`].
+trait LeastSquares {
+    /// Number of residual rows.
+    fn rows(&self) -> usize;
+    /// Whitened residuals at `x`, and the Jacobian into `jac` when given; `None` when a
+    /// camera sits on a landmark.
+    fn eval(&self, x: &DVector<f64>, jac: Option<&mut DMatrix<f64>>) -> Option<DVector<f64>>;
+}
+
+impl LeastSquares for Problem<'_> {
+    fn rows(&self) -> usize {
+        self.rows
+    }
+
+    fn eval(&self, x: &DVector<f64>, jac: Option<&mut DMatrix<f64>>) -> Option<DVector<f64>> {
+        Problem::eval(self, x, jac)
+    }
+}
+
 impl Problem<'_> {
     /// Residuals and Jacobian at `x`; `None` when a camera sits on a landmark.
     fn eval(&self, x: &DVector<f64>, jac: Option<&mut DMatrix<f64>>) -> Option<DVector<f64>> {
@@ -248,13 +270,13 @@ type Solution = (DVector<f64>, DVector<f64>, DMatrix<f64>, usize);
 /// Levenberg–Marquardt from `x`: the optimum, its whitened residuals and Jacobian, and
 /// the iterations used. O(iterations · m · k²).
 fn solve(
-    prob: &Problem<'_>,
+    prob: &impl LeastSquares,
     mut x: DVector<f64>,
     params: &RefineParams,
 ) -> Result<Solution, QmapError> {
     let on_landmark = || QmapError::Degenerate("a camera coincides with a landmark".into());
     let k = x.len();
-    let mut jac = DMatrix::zeros(prob.rows, k);
+    let mut jac = DMatrix::zeros(prob.rows(), k);
     let mut r = prob.eval(&x, Some(&mut jac)).ok_or_else(on_landmark)?;
     let mut cost = 0.5 * r.norm_squared();
     let mut lambda = 1e-3;
