@@ -486,6 +486,13 @@ impl Loop {
         bp.sensor.range_sigma = s.range_noise.max(1e-4);
         bp.sensor.max_range = s.max_range;
         bp.sensor.fov = s.fov_deg.to_radians();
+        // The robot knows its sensor's noise: the qualitative map assumes the same
+        // (unless told otherwise).
+        let mut qualmap_params = params.qualmap;
+        if qualmap_params.noise_from_sensor {
+            qualmap_params.azimuth_noise_deg = s.azimuth_noise_deg;
+            qualmap_params.range_noise_m = s.range_noise.max(1e-4);
+        }
         let st = world.start;
         let belief = Belief::new(
             Pose2::new(st.x, st.y, st.theta),
@@ -501,7 +508,7 @@ impl Loop {
         Ok(Loop {
             params: params.clone(),
             belief,
-            qualmap: QualMap::new(params.qualmap, seed)?,
+            qualmap: QualMap::new(qualmap_params, seed)?,
             coverage: CoverageGrid::new(world.bounds, params.coverage_cell),
             surfaces: if params.use_tfg {
                 let t = topo_graph::tfg::Tfg::new(Default::default()).map_err(up)?;
@@ -553,7 +560,18 @@ impl Loop {
     fn keyframe(&mut self, obs: &[BearingObs]) -> Result<(), EvalError> {
         let az: BTreeMap<u32, f64> = obs.iter().map(|b| (b.id, b.azimuth)).collect();
         let pose = self.pose_arr();
-        self.qualmap.add_keyframe(pose, &az)?;
+        let c = self.belief.pose_covariance();
+        let cov = [
+            [c[(0, 0)], c[(0, 1)], c[(0, 2)]],
+            [c[(1, 0)], c[(1, 1)], c[(1, 2)]],
+            [c[(2, 0)], c[(2, 1)], c[(2, 2)]],
+        ];
+        let ranges: BTreeMap<u32, f64> = obs
+            .iter()
+            .filter_map(|b| b.range.map(|r| (b.id, r)))
+            .collect();
+        self.qualmap
+            .add_keyframe_with_covariance(pose, cov, &az, &ranges)?;
         self.last_key = self.belief.pose();
         Ok(())
     }

@@ -2,8 +2,8 @@
 //! triplet fed with keyframe views as they arrive, and composition to the triplets never
 //! seen together, on a `qmap::graph::TripletGraph`.
 //!
-//! **Views.** A keyframe is the robot's pose estimate and the azimuths of every landmark
-//! the camera saw there. A canonical triplet `[a, b, c]` (`a < b < c`, AB:C) pools the
+//! **Views.** A keyframe is the robot's pose estimate (with its covariance) and the
+//! azimuths (and, from a depth camera, ranges) of every landmark the camera saw there. A canonical triplet `[a, b, c]` (`a < b < c`, AB:C) pools the
 //! keyframes that see all three, keeping one only if its pose is at least `min_baseline`
 //! from every pooled pose (a covering of the places it was seen from, at most
 //! `qmap::estimate::MAX_VIEWS`). The estimate uses up to `max_views` of them chosen by
@@ -14,18 +14,28 @@
 //! earlier pose's frame).
 //!
 //! **Estimator.** With `refine` on (the default) and at least three chosen views, the
-//! triplet is solved jointly by `qmap::refine` (Levenberg–Marquardt over all camera poses
-//! and C in the AB frame, from the bearings and headings only; the pose estimates just
-//! start the solver) and its Laplace posterior gives the state distribution. Where the
-//! refinement refuses (rays too parallel to start, views that do not determine C,
-//! contradictory views) the triplet keeps its previous estimate, if any, and waits for
+//! triplet is solved jointly. With `pose_priors` (the default) the keyframe pose
+//! estimates count as measurements with their filter covariance (plus the floors
+//! `pose_floor_m`, `pose_floor_deg`), and with `ranges` (the default, where every chosen
+//! view has them) so do the depth camera's ranges to A, B and C:
+//! `qmap::refine::refine_triplet_posed` solves for the poses and the three landmarks and
+//! samples the joint Laplace posterior. With `pose_priors` off, `qmap::refine::refine_triplet`
+//! uses the bearings and headings only (the seed's camera-only model; the pose estimates
+//! just start the solver). `bench explore`, nbv, 3 seeds, observed accuracy (arena /
+//! office / field): bearings and headings only 0.950 / 0.719 / 0.866; with pose priors
+//! 0.965 / 0.793 / 0.927; with pose priors and ranges 0.994 / 1.000 / 0.967. The office's
+//! triplets are seen together only through doorways, from a cone a metre or two wide
+//! 4–5 m from the far landmark; with exact poses and 1° azimuths, 30 views from that cone
+//! still get [5, 9, 10] (C 2% of |AB| inside B's circle) right only 64% of the time.
+//! Where the refinement refuses (rays too parallel to start, views that do not determine
+//! C, contradictory views) the triplet keeps its previous estimate, if any, and waits for
 //! better views; with `chain_fallback` the chain estimator `method` of `qmap::estimate`
 //! answers instead (off by default: on such view sets it is confidently wrong — `bench
-//! explore`, nbv, 3 seeds: office observed accuracy 0.55 with it, 0.72 without; arena
-//! 0.949 / 0.950; field 0.885 / 0.866). With `refine` off the chain method is used
-//! throughout. A triplet is re-estimated only when its chosen views change; the triplets touched by
-//! one keyframe are estimated in parallel (each with its own seed, so the result does not
-//! depend on the thread count).
+//! explore`, nbv, 3 seeds, before the pose priors: office observed accuracy 0.55 with it,
+//! 0.72 without; arena 0.949 / 0.950; field 0.885 / 0.866). With `refine` off the chain
+//! method is used throughout. A triplet is re-estimated only when its chosen views change;
+//! the triplets touched by one keyframe are estimated in parallel (each with its own seed,
+//! so the result does not depend on the thread count).
 //!
 //! **Composition.** Every landmark seen gets its canonical triplet nodes in the graph;
 //! observed triplets carry their estimate; the graph's automatic composition factors
@@ -38,7 +48,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use qmap::dist::Dist;
 use qmap::estimate::{EstimatorParams, Method as EstMethod, Noise, View, estimate};
 use qmap::graph::{GraphParams, Method as PropMethod, TripletGraph, TripletId};
-use qmap::refine::{RefineParams, refine_triplet};
+use qmap::refine::{PosePrior, RefineParams, refine_triplet, refine_triplet_posed};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -71,6 +81,26 @@ pub struct QualMapParams {
     /// Views a triplet needs before its estimate counts as observed (three views
     /// determine C; fewer leave a one-parameter family).
     pub min_views: usize,
+    /// With `refine`: use the keyframe pose estimates as measurements (priors with their
+    /// covariance, `qmap::refine::refine_triplet_posed`) instead of only to start the
+    /// solver. A navigation stack knows its camera's metric motion, not just the heading
+    /// of each move as a monocular camera would.
+    pub pose_priors: bool,
+    /// Standard deviation (m) added in quadrature to each keyframe's position covariance
+    /// (and assumed alone where a keyframe comes without one): a guard against a filter's
+    /// over-confidence and against the correlations between keyframe poses the priors
+    /// leave out.
+    pub pose_floor_m: f64,
+    /// The same floor for the heading (degrees).
+    pub pose_floor_deg: f64,
+    /// With `pose_priors`: use the measured range to each landmark as well, where every
+    /// chosen view of a triplet has all three (a depth camera).
+    pub ranges: bool,
+    /// Range noise assumed by the estimator (m).
+    pub range_noise_m: f64,
+    /// In an exploration run: replace `azimuth_noise_deg` and `range_noise_m` by the
+    /// world's sensor noise (the robot knows its sensor, as its filter does).
+    pub noise_from_sensor: bool,
     /// Whether to compose unseen triplets.
     pub compose: bool,
     /// Residual tolerance scale of the fast method (`qmap` `fast.sigma_scale`).
@@ -89,6 +119,12 @@ impl Default for QualMapParams {
             max_views: 20,
             min_baseline: 0.6,
             min_views: 4,
+            pose_priors: true,
+            pose_floor_m: 0.02,
+            pose_floor_deg: 0.5,
+            ranges: true,
+            range_noise_m: 0.02,
+            noise_from_sensor: true,
             compose: true,
             fast_sigma_scale: 1.0,
         }
@@ -113,10 +149,18 @@ impl QualMapParams {
         for (f, v) in [
             ("qualmap.azimuth_noise_deg", self.azimuth_noise_deg),
             ("qualmap.heading_noise_deg", self.heading_noise_deg),
+            ("qualmap.pose_floor_m", self.pose_floor_m),
+            ("qualmap.pose_floor_deg", self.pose_floor_deg),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(EvalError::param(f, "must be non-negative and finite"));
             }
+        }
+        if !(self.range_noise_m.is_finite() && self.range_noise_m > 0.0) {
+            return Err(EvalError::param(
+                "qualmap.range_noise_m",
+                "must be a finite number > 0",
+            ));
         }
         let mut est_params = EstimatorParams::default();
         est_params.fast.sigma_scale = self.fast_sigma_scale;
@@ -130,14 +174,25 @@ impl QualMapParams {
     }
 }
 
-/// One estimation job: the triplet, its chosen views, their pose estimates, its seed.
-type Job = (TripletId, Vec<View>, Vec<[f64; 3]>, u64);
+/// One estimation job: the triplet, its chosen views, their pose estimates, their ranges
+/// (when every chosen view has them), its seed.
+type Job = (
+    TripletId,
+    Vec<View>,
+    Vec<PosePrior>,
+    Option<Vec<[f64; 3]>>,
+    u64,
+);
 
 /// One pooled view of a triplet: the keyframe pose estimate and the three azimuths.
 #[derive(Debug, Clone, Copy)]
 struct Pooled {
     pose: [f64; 3],
+    /// The pose's covariance, floors included.
+    cov: [[f64; 3]; 3],
     az: [f64; 3],
+    /// Ranges to the three landmarks, when measured.
+    range: Option<[f64; 3]>,
 }
 
 #[derive(Debug, Clone)]
@@ -179,15 +234,25 @@ fn farthest_points(pool: &[Pooled], k: usize) -> Vec<usize> {
 
 /// The estimator input of the chosen views: azimuths, and the heading to the next chosen
 /// pose in each camera frame.
-fn chosen_views(pool: &[Pooled], chosen: &[usize]) -> (Vec<View>, Vec<[f64; 3]>) {
-    let poses: Vec<[f64; 3]> = chosen.iter().map(|&i| pool[i].pose).collect();
+fn chosen_views(
+    pool: &[Pooled],
+    chosen: &[usize],
+) -> (Vec<View>, Vec<PosePrior>, Option<Vec<[f64; 3]>>) {
+    let ranges: Option<Vec<[f64; 3]>> = chosen.iter().map(|&i| pool[i].range).collect();
+    let poses: Vec<PosePrior> = chosen
+        .iter()
+        .map(|&i| PosePrior {
+            pose: pool[i].pose,
+            cov: pool[i].cov,
+        })
+        .collect();
     let views = chosen
         .iter()
         .enumerate()
         .map(|(j, &i)| {
             let p = pool[i];
             let heading = poses.get(j + 1).map(|q| {
-                let (dx, dy) = (q[0] - p.pose[0], q[1] - p.pose[1]);
+                let (dx, dy) = (q.pose[0] - p.pose[0], q.pose[1] - p.pose[1]);
                 wrap_angle(dy.atan2(dx) - p.pose[2])
             });
             View {
@@ -198,7 +263,7 @@ fn chosen_views(pool: &[Pooled], chosen: &[usize]) -> (Vec<View>, Vec<[f64; 3]>)
             }
         })
         .collect();
-    (views, poses)
+    (views, poses, ranges)
 }
 
 /// The qualitative map (see the module documentation).
@@ -247,6 +312,37 @@ impl QualMap {
         pose: [f64; 3],
         azimuths: &BTreeMap<u32, f64>,
     ) -> Result<Vec<TripletId>, EvalError> {
+        self.add_keyframe_with_covariance(pose, [[0.0; 3]; 3], azimuths, &BTreeMap::new())
+    }
+
+    /// [`QualMap::add_keyframe`] with the pose estimate's covariance (row-major, x, y, θ),
+    /// which the pose priors use (see [`QualMapParams::pose_priors`]; the floors are added
+    /// to it), and the measured range to any of the landmarks seen (id → m; see
+    /// [`QualMapParams::ranges`]). Errors on a non-finite covariance or a non-finite or
+    /// negative range.
+    pub fn add_keyframe_with_covariance(
+        &mut self,
+        pose: [f64; 3],
+        cov: [[f64; 3]; 3],
+        azimuths: &BTreeMap<u32, f64>,
+        ranges: &BTreeMap<u32, f64>,
+    ) -> Result<Vec<TripletId>, EvalError> {
+        if !cov.iter().flatten().all(|v| v.is_finite()) {
+            return Err(EvalError::param(
+                "keyframe covariance",
+                "must be finite numbers",
+            ));
+        }
+        if let Some((id, r)) = ranges.iter().find(|(_, r)| !(r.is_finite() && **r >= 0.0)) {
+            return Err(EvalError::param(
+                format!("keyframe range of landmark {id}"),
+                format!("must be a finite number >= 0 (got {r})"),
+            ));
+        }
+        let mut cov = cov;
+        cov[0][0] += self.params.pose_floor_m.powi(2);
+        cov[1][1] += self.params.pose_floor_m.powi(2);
+        cov[2][2] += self.params.pose_floor_deg.to_radians().powi(2);
         let up = |e: qmap::error::QmapError| EvalError::Upstream(e.to_string());
         self.keyframes
             .push((pose, azimuths.keys().copied().collect()));
@@ -294,7 +390,12 @@ impl QualMap {
                     }
                     track.pool.push(Pooled {
                         pose,
+                        cov,
                         az: [azimuths[&t[0]], azimuths[&t[1]], azimuths[&t[2]]],
+                        range: match (ranges.get(&t[0]), ranges.get(&t[1]), ranges.get(&t[2])) {
+                            (Some(&r0), Some(&r1), Some(&r2)) => Some([r0, r1, r2]),
+                            _ => None,
+                        },
                     });
                     let chosen = farthest_points(&track.pool, self.params.max_views);
                     if chosen != track.chosen {
@@ -313,15 +414,28 @@ impl QualMap {
             .iter()
             .map(|t| {
                 let tr = &self.tracks[t];
-                let (v, p) = chosen_views(&tr.pool, &tr.chosen);
-                (*t, v, p, tr.seed)
+                let (v, p, r) = chosen_views(&tr.pool, &tr.chosen);
+                (*t, v, p, r, tr.seed)
             })
             .collect();
         let results: Vec<(TripletId, Option<Dist>)> = jobs
             .into_par_iter()
-            .map(|(t, views, poses, seed)| {
-                let refined = if params.refine {
-                    refine_triplet(&views, &poses, noise, &params.refine_params, seed)
+            .map(|(t, views, poses, ranges, seed)| {
+                let refined = if params.refine && params.pose_priors {
+                    let rg = ranges.as_deref().filter(|_| params.ranges);
+                    let rr = refine_triplet_posed(
+                        &views,
+                        &poses,
+                        rg,
+                        noise,
+                        params.range_noise_m,
+                        &params.refine_params,
+                        seed,
+                    );
+                    rr.ok().map(|r| r.distribution)
+                } else if params.refine {
+                    let rough: Vec<[f64; 3]> = poses.iter().map(|p| p.pose).collect();
+                    refine_triplet(&views, &rough, noise, &params.refine_params, seed)
                         .ok()
                         .map(|r| r.distribution)
                 } else {
@@ -451,7 +565,9 @@ mod tests {
     fn pooled(x: f64, y: f64) -> Pooled {
         Pooled {
             pose: [x, y, 0.0],
+            cov: [[0.0; 3]; 3],
             az: [0.0; 3],
+            range: None,
         }
     }
 
@@ -518,6 +634,74 @@ mod tests {
                 samples: 0,
                 ..RefineParams::default()
             },
+            ..QualMapParams::default()
+        };
+        assert!(QualMap::new(bad, 0).is_err());
+    }
+    #[test]
+    fn ranges_and_pose_priors_pin_a_triplet_near_a_boundary() {
+        // C is 3% of |AB| inside B's circle (state 9); views from a short arc 6–8 m away,
+        // 1° azimuth and 2 cm range noise, poses known to 1 cm.
+        use rand::rngs::ChaCha8Rng;
+        use rand::{RngExt, SeedableRng};
+        use rand_distr::StandardNormal;
+        let b = [0.0, 4.0];
+        let c = [
+            b[0] + 3.88 * (-20f64).to_radians().cos(),
+            b[1] + 3.88 * (-20f64).to_radians().sin(),
+        ];
+        let lms = [(1, [0.0, 0.0]), (2, b), (3, c)];
+        let truth = qmap::edc::classify(lms[0].1, lms[1].1, lms[2].1).unwrap();
+        assert_eq!(truth.number(), 9);
+        let run = |params: QualMapParams| {
+            let mut rng = ChaCha8Rng::seed_from_u64(3);
+            let mut m = QualMap::new(params, 1).unwrap();
+            let cov = [[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 1e-5]];
+            for k in 0..8 {
+                let t = -0.9 + 0.08 * k as f64;
+                let pose = [1.5 + 7.0 * t.cos(), 2.0 + 7.0 * t.sin(), 0.3 * k as f64];
+                let mut az = azimuths(pose, &lms);
+                let mut ranges = BTreeMap::new();
+                for (id, p) in lms {
+                    let n: f64 = rng.sample(StandardNormal);
+                    *az.get_mut(&id).unwrap() += 1f64.to_radians() * n;
+                    let nr: f64 = rng.sample(StandardNormal);
+                    ranges.insert(id, (p[0] - pose[0]).hypot(p[1] - pose[1]) + 0.02 * nr);
+                }
+                m.add_keyframe_with_covariance(pose, cov, &az, &ranges)
+                    .unwrap();
+            }
+            m.get([1, 2, 3]).map(|(d, _)| d.p(truth)).unwrap_or(0.0)
+        };
+        let with_ranges = run(QualMapParams::default());
+        let camera_only = run(QualMapParams {
+            ranges: false,
+            ..QualMapParams::default()
+        });
+        assert!(with_ranges > 0.9, "P(truth) with ranges {with_ranges}");
+        assert!(
+            with_ranges > camera_only,
+            "ranges {with_ranges} vs camera only {camera_only}"
+        );
+    }
+
+    #[test]
+    fn a_bad_keyframe_is_an_error() {
+        let mut m = QualMap::new(QualMapParams::default(), 0).unwrap();
+        let az: BTreeMap<u32, f64> = [(1, 0.1), (2, 0.2), (3, 0.3)].into_iter().collect();
+        let mut cov = [[1e-4, 0.0, 0.0], [0.0, 1e-4, 0.0], [0.0, 0.0, 1e-5]];
+        let neg: BTreeMap<u32, f64> = [(2, -1.0)].into_iter().collect();
+        assert!(
+            m.add_keyframe_with_covariance([0.0; 3], cov, &az, &neg)
+                .is_err()
+        );
+        cov[1][1] = f64::NAN;
+        assert!(
+            m.add_keyframe_with_covariance([0.0; 3], cov, &az, &BTreeMap::new())
+                .is_err()
+        );
+        let bad = QualMapParams {
+            range_noise_m: 0.0,
             ..QualMapParams::default()
         };
         assert!(QualMap::new(bad, 0).is_err());
