@@ -94,6 +94,19 @@ fn explore_bad_input_exits_2_and_writes_nothing() {
         &["explore", "--params", p2.to_str().unwrap(), "--out", o],
         "keyframe_distance",
     );
+    // A bad planner (nbv) parameter is refused by name, nested ones with their path.
+    let p3 = tmp.path().join("p3.json");
+    std::fs::write(&p3, r#"{"nbv": {"path_step": 0.0}}"#).unwrap();
+    assert_exit2(
+        &["explore", "--params", p3.to_str().unwrap(), "--out", o],
+        "nbv.path_step",
+    );
+    let p4 = tmp.path().join("p4.json");
+    std::fs::write(&p4, r#"{"nbv": {"candidates": {"ring_radii": []}}}"#).unwrap();
+    assert_exit2(
+        &["explore", "--params", p4.to_str().unwrap(), "--out", o],
+        "nbv.candidates.ring_radii",
+    );
     // Nothing was created for any of these.
     assert!(!out.exists(), "{:?}", files_in(&out));
     // An --out below a regular file cannot be created.
@@ -264,6 +277,18 @@ fn bench_explore_bad_input_exits_2() {
             o,
         ],
         "max_views",
+    );
+    std::fs::write(&p, r#"{"nbv": {"min_reachable_fraction": 1.5}}"#).unwrap();
+    assert_exit2(
+        &[
+            "bench",
+            "explore",
+            "--params",
+            p.to_str().unwrap(),
+            "--out",
+            o,
+        ],
+        "nbv.min_reachable_fraction",
     );
 }
 

@@ -183,7 +183,7 @@ impl Default for ExploreParams {
 }
 
 impl ExploreParams {
-    /// Check the ranges of the loop's own parameters.
+    /// Check the ranges of the loop's own parameters (and of the planner's, `nbv.<field>`).
     pub fn validate(&self) -> Result<(), EvalError> {
         if self.max_steps == 0 {
             return Err(EvalError::param("max_steps", "must be at least 1"));
@@ -221,6 +221,15 @@ impl ExploreParams {
             return Err(EvalError::param("known_isc", "must be in [0, 1]"));
         }
         self.qualmap.validate()?;
+        self.nbv.validate().map_err(|e| match e {
+            planner::PlannerError::Invalid { field, reason } => {
+                EvalError::param(format!("nbv.{field}"), reason)
+            }
+            planner::PlannerError::NotFinite { field } => {
+                EvalError::param(format!("nbv.{field}"), "must be a finite number")
+            }
+            other => EvalError::param("nbv", other.to_string()),
+        })?;
         self.sim.validate()
     }
 }

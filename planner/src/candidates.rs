@@ -5,6 +5,7 @@
 //! Cost: O(L·R·A + F·5) generation, then one PRM single-source search and one
 //! `cost_to` per candidate (parallel).
 
+use crate::error::{PlannerError, check_count, check_positive, check_range};
 use crate::gain::TripletMap;
 use crate::geom::{Pose2, dist, wrap_angle};
 use rayon::prelude::*;
@@ -65,6 +66,32 @@ impl Default for CandidateParams {
             frontier_offset: 0.6,
             min_distance: 0.5,
         }
+    }
+}
+
+impl CandidateParams {
+    /// Check every field's range: `ring_radii` non-empty (at most 64 rings), each finite
+    /// and > 0; `ring_points` in 1..=1000; `views_wanted` ≥ 1; `frontier_offset` and
+    /// `min_distance` finite and ≥ 0. O(R) for R rings.
+    ///
+    /// # Errors
+    /// [`PlannerError::Invalid`] / [`PlannerError::NotFinite`] naming the first bad field.
+    pub fn validate(&self) -> Result<(), PlannerError> {
+        let n = self.ring_radii.len();
+        if !(1..=64).contains(&n) {
+            return Err(PlannerError::invalid(
+                "ring_radii",
+                format!("{n} rings; need 1 to 64 ring radii"),
+            ));
+        }
+        for (i, &r) in self.ring_radii.iter().enumerate() {
+            let field = format!("ring_radii[{i}]");
+            check_positive(&field, r)?;
+        }
+        check_count("ring_points", self.ring_points, 1, 1000)?;
+        check_count("views_wanted", self.views_wanted, 1, usize::MAX)?;
+        check_range("frontier_offset", self.frontier_offset, 0.0, f64::INFINITY)?;
+        check_range("min_distance", self.min_distance, 0.0, f64::INFINITY)
     }
 }
 
@@ -206,4 +233,99 @@ pub fn visible_landmarks(
     }
     out.sort_unstable();
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn field_of(p: &CandidateParams) -> String {
+        match p.validate() {
+            Err(PlannerError::Invalid { field, .. }) | Err(PlannerError::NotFinite { field }) => {
+                field
+            }
+            other => panic!("expected a parameter error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn validate_accepts_defaults_and_names_bad_fields() {
+        assert!(CandidateParams::default().validate().is_ok());
+        let d = CandidateParams::default;
+        let cases: Vec<(CandidateParams, &str)> = vec![
+            (
+                CandidateParams {
+                    ring_radii: vec![],
+                    ..d()
+                },
+                "ring_radii",
+            ),
+            (
+                CandidateParams {
+                    ring_radii: vec![1.0; 65],
+                    ..d()
+                },
+                "ring_radii",
+            ),
+            (
+                CandidateParams {
+                    ring_radii: vec![1.0, -2.0],
+                    ..d()
+                },
+                "ring_radii[1]",
+            ),
+            (
+                CandidateParams {
+                    ring_radii: vec![0.0],
+                    ..d()
+                },
+                "ring_radii[0]",
+            ),
+            (
+                CandidateParams {
+                    ring_radii: vec![f64::NAN],
+                    ..d()
+                },
+                "ring_radii[0]",
+            ),
+            (
+                CandidateParams {
+                    ring_points: 0,
+                    ..d()
+                },
+                "ring_points",
+            ),
+            (
+                CandidateParams {
+                    ring_points: 1_000_000,
+                    ..d()
+                },
+                "ring_points",
+            ),
+            (
+                CandidateParams {
+                    views_wanted: 0,
+                    ..d()
+                },
+                "views_wanted",
+            ),
+            (
+                CandidateParams {
+                    frontier_offset: -0.1,
+                    ..d()
+                },
+                "frontier_offset",
+            ),
+            (
+                CandidateParams {
+                    min_distance: f64::INFINITY,
+                    ..d()
+                },
+                "min_distance",
+            ),
+        ];
+        for (p, want) in cases {
+            assert_eq!(field_of(&p), want, "{p:?}");
+        }
+    }
 }

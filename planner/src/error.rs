@@ -64,3 +64,60 @@ pub(crate) fn check_finite(field: &str, values: &[f64]) -> Result<(), PlannerErr
     }
     Ok(())
 }
+
+/// Check that `v` is finite and in `[lo, hi]` (`hi` may be infinite), naming `field`.
+pub(crate) fn check_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), PlannerError> {
+    if !v.is_finite() {
+        return Err(PlannerError::NotFinite {
+            field: field.to_string(),
+        });
+    }
+    if v < lo || v > hi {
+        let want = if hi.is_infinite() {
+            format!("must be >= {lo}")
+        } else {
+            format!("must be in [{lo}, {hi}]")
+        };
+        return Err(PlannerError::invalid(field, format!("{v} {want}")));
+    }
+    Ok(())
+}
+
+/// Check that `v` is finite and strictly positive, naming `field`.
+pub(crate) fn check_positive(field: &str, v: f64) -> Result<(), PlannerError> {
+    if !v.is_finite() {
+        return Err(PlannerError::NotFinite {
+            field: field.to_string(),
+        });
+    }
+    if v <= 0.0 {
+        return Err(PlannerError::invalid(field, format!("{v} must be > 0")));
+    }
+    Ok(())
+}
+
+/// Check that the count `v` is in `lo..=hi`, naming `field`.
+pub(crate) fn check_count(field: &str, v: usize, lo: usize, hi: usize) -> Result<(), PlannerError> {
+    if v < lo || v > hi {
+        return Err(PlannerError::invalid(
+            field,
+            format!("{v} is not in {lo}..={hi}"),
+        ));
+    }
+    Ok(())
+}
+
+/// Prefix the field named by a parameter error with `prefix.` (errors of nested parameter
+/// structs name their field relative to the outer struct); other errors pass unchanged.
+pub(crate) fn within(prefix: &str, e: PlannerError) -> PlannerError {
+    match e {
+        PlannerError::Invalid { field, reason } => PlannerError::Invalid {
+            field: format!("{prefix}.{field}"),
+            reason,
+        },
+        PlannerError::NotFinite { field } => PlannerError::NotFinite {
+            field: format!("{prefix}.{field}"),
+        },
+        other => other,
+    }
+}

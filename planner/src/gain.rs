@@ -62,7 +62,7 @@
 //! triplets, S draws and V views. Both stages run in parallel (rayon).
 
 use crate::belief::Belief;
-use crate::error::PlannerError;
+use crate::error::{PlannerError, check_count, check_positive, check_range};
 use crate::geom::dist;
 use qmap::dist::max_entropy;
 use qmap::edc::NUM_STATES;
@@ -223,6 +223,50 @@ impl Default for GainParams {
             min_view_gain: 0.2,
             saturation: 0.8,
         }
+    }
+}
+
+impl GainParams {
+    /// Check every field's range: `azimuth_sigma` in (0, π]; `prior_sigma` finite and > 0;
+    /// `few_view_inflation[i]` finite and ≥ 1; `outer_samples` in 1..=1000;
+    /// `inner_samples` in 1..=10 000; `alpha` in [0, 1]; `composition_weight` finite and
+    /// ≥ 0; `rescore_top` ≤ 100 000; `rescore_triplets` ≤ 1000; `rescore_samples` and
+    /// `rescore_max_views` in 1..=1000; `heading_sigma` in [0, π]; `min_view_gain` and
+    /// `saturation` in [0, 1]; `estimator` by [`EstimatorParams::validate`] (its field
+    /// named as `estimator.<field>`). `seed` is free. O(1).
+    ///
+    /// # Errors
+    /// [`PlannerError::Invalid`] / [`PlannerError::NotFinite`] naming the first bad field.
+    pub fn validate(&self) -> Result<(), PlannerError> {
+        use std::f64::consts::PI;
+        check_positive("azimuth_sigma", self.azimuth_sigma)?;
+        check_range("azimuth_sigma", self.azimuth_sigma, 0.0, PI)?;
+        check_positive("prior_sigma", self.prior_sigma)?;
+        for (i, &f) in self.few_view_inflation.iter().enumerate() {
+            check_range(&format!("few_view_inflation[{i}]"), f, 1.0, f64::INFINITY)?;
+        }
+        check_count("outer_samples", self.outer_samples, 1, 1000)?;
+        check_count("inner_samples", self.inner_samples, 1, 10_000)?;
+        check_range("alpha", self.alpha, 0.0, 1.0)?;
+        check_range(
+            "composition_weight",
+            self.composition_weight,
+            0.0,
+            f64::INFINITY,
+        )?;
+        check_count("rescore_top", self.rescore_top, 0, 100_000)?;
+        check_count("rescore_triplets", self.rescore_triplets, 0, 1000)?;
+        check_count("rescore_samples", self.rescore_samples, 1, 1000)?;
+        check_count("rescore_max_views", self.rescore_max_views, 1, 1000)?;
+        check_range("heading_sigma", self.heading_sigma, 0.0, PI)?;
+        check_range("min_view_gain", self.min_view_gain, 0.0, 1.0)?;
+        check_range("saturation", self.saturation, 0.0, 1.0)?;
+        self.estimator.validate().map_err(|e| match e {
+            qmap::error::QmapError::InvalidParam { name, reason } => {
+                PlannerError::invalid(format!("estimator.{name}"), reason)
+            }
+            other => PlannerError::invalid("estimator", other.to_string()),
+        })
     }
 }
 
@@ -1158,6 +1202,134 @@ fn untri(n: usize, t: usize) -> [usize; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn params_validate_accepts_defaults_and_names_bad_fields() {
+        assert!(GainParams::default().validate().is_ok());
+        let field_of = |p: GainParams| match p.validate() {
+            Err(PlannerError::Invalid { field, .. }) | Err(PlannerError::NotFinite { field }) => {
+                field
+            }
+            other => panic!("expected a parameter error, got {other:?}"),
+        };
+        let d = GainParams::default;
+        let mut est = EstimatorParams::default();
+        est.fast.sigma_scale = -1.0;
+        let cases: Vec<(GainParams, &str)> = vec![
+            (
+                GainParams {
+                    azimuth_sigma: 0.0,
+                    ..d()
+                },
+                "azimuth_sigma",
+            ),
+            (
+                GainParams {
+                    azimuth_sigma: 4.0,
+                    ..d()
+                },
+                "azimuth_sigma",
+            ),
+            (
+                GainParams {
+                    prior_sigma: f64::NAN,
+                    ..d()
+                },
+                "prior_sigma",
+            ),
+            (
+                GainParams {
+                    few_view_inflation: [100.0, 0.5],
+                    ..d()
+                },
+                "few_view_inflation[1]",
+            ),
+            (
+                GainParams {
+                    outer_samples: 0,
+                    ..d()
+                },
+                "outer_samples",
+            ),
+            (
+                GainParams {
+                    inner_samples: 1_000_000_000,
+                    ..d()
+                },
+                "inner_samples",
+            ),
+            (GainParams { alpha: 1.5, ..d() }, "alpha"),
+            (
+                GainParams {
+                    composition_weight: -0.5,
+                    ..d()
+                },
+                "composition_weight",
+            ),
+            (
+                GainParams {
+                    rescore_top: usize::MAX,
+                    ..d()
+                },
+                "rescore_top",
+            ),
+            (
+                GainParams {
+                    rescore_samples: 0,
+                    ..d()
+                },
+                "rescore_samples",
+            ),
+            (
+                GainParams {
+                    rescore_max_views: 0,
+                    ..d()
+                },
+                "rescore_max_views",
+            ),
+            (
+                GainParams {
+                    heading_sigma: -0.1,
+                    ..d()
+                },
+                "heading_sigma",
+            ),
+            (
+                GainParams {
+                    min_view_gain: 2.0,
+                    ..d()
+                },
+                "min_view_gain",
+            ),
+            (
+                GainParams {
+                    saturation: f64::NEG_INFINITY,
+                    ..d()
+                },
+                "saturation",
+            ),
+            (
+                GainParams {
+                    estimator: est,
+                    ..d()
+                },
+                "estimator.fast.sigma_scale",
+            ),
+        ];
+        for (p, want) in cases {
+            assert_eq!(field_of(p), want);
+        }
+        // Stage B off and a single triplet per candidate are valid.
+        assert!(
+            GainParams {
+                rescore_top: 0,
+                rescore_triplets: 0,
+                ..d()
+            }
+            .validate()
+            .is_ok()
+        );
+    }
 
     fn lms() -> BTreeMap<u32, LandmarkGauss> {
         let c = [[0.01, 0.0], [0.0, 0.01]];

@@ -24,7 +24,7 @@ use crate::belief::{Belief, BeliefParams, Observation, Odometry, SensorNoise, ra
 use crate::candidates::{
     Candidate, CandidateKind, CandidateParams, Frontier, generate, price, visible_landmarks,
 };
-use crate::error::PlannerError;
+use crate::error::{PlannerError, check_count, check_range, within};
 use crate::focused::{CollisionModel, NearestObstacle, collision_probability};
 use crate::gain::{
     GainContext, GainParams, GainStage, GainTerms, LandmarkGauss, TripletMap, belief_landmarks,
@@ -101,6 +101,64 @@ impl Default for NbvParams {
     }
 }
 
+impl NbvParams {
+    /// Check every field's range, the nested ones included; [`decide`] and
+    /// [`NbvPlanner::new`] call this. Ranges: `candidates` by
+    /// [`CandidateParams::validate`], `gain` by [`GainParams::validate`], `prm` by
+    /// [`PrmParams::validate`] (their fields named `candidates.<field>`, `gain.<field>`,
+    /// `prm.<field>`); `info_weight`, `explore_weight`, `collision_weight`, `path_weight`,
+    /// `robot_radius` and `landmark_clearance` finite and ≥ 0; `collision_top` in
+    /// 1..=100 000; `path_step` finite and ≥ 0.01 m; `report_top` ≥ 1 (no upper bound: it
+    /// is a cap); `min_reachable_fraction` in [0, 1]; `grow_rounds` ≤ 100; `grow_samples`
+    /// ≤ 100 000 and ≥ 1 when `grow_rounds` > 0. O(R) for R candidate rings.
+    ///
+    /// # Errors
+    /// [`PlannerError::Invalid`] / [`PlannerError::NotFinite`] naming the first bad field.
+    pub fn validate(&self) -> Result<(), PlannerError> {
+        self.candidates
+            .validate()
+            .map_err(|e| within("candidates", e))?;
+        self.gain.validate().map_err(|e| within("gain", e))?;
+        for (f, v) in [
+            ("info_weight", self.info_weight),
+            ("explore_weight", self.explore_weight),
+            ("collision_weight", self.collision_weight),
+            ("path_weight", self.path_weight),
+            ("robot_radius", self.robot_radius),
+            ("landmark_clearance", self.landmark_clearance),
+        ] {
+            check_range(f, v, 0.0, f64::INFINITY)?;
+        }
+        check_count("collision_top", self.collision_top, 1, 100_000)?;
+        check_range("path_step", self.path_step, 0.01, f64::INFINITY)?;
+        check_count("report_top", self.report_top, 1, usize::MAX)?;
+        self.prm.validate().map_err(|e| match e {
+            topo_graph::TopoError::InvalidParameter { name, reason } => {
+                PlannerError::invalid(format!("prm.{name}"), reason)
+            }
+            other => PlannerError::invalid("prm", other.to_string()),
+        })?;
+        check_range(
+            "min_reachable_fraction",
+            self.min_reachable_fraction,
+            0.0,
+            1.0,
+        )?;
+        check_count("grow_rounds", self.grow_rounds, 0, 100)?;
+        let min_grow = usize::from(self.grow_rounds > 0);
+        check_count("grow_samples", self.grow_samples, min_grow, 100_000).map_err(|e| {
+            if self.grow_samples == 0 {
+                PlannerError::invalid(
+                    "grow_samples",
+                    "must be >= 1 while grow_rounds > 0 (set grow_rounds to 0 to turn growth off)",
+                )
+            } else {
+                e
+            }
+        })
+    }
+}
+
 /// A scored candidate with its score terms.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ScoredCandidate {
@@ -155,7 +213,8 @@ pub struct PlanContext<'a> {
 
 /// Predict the worst collision probability along a polyline path from the belief's pose:
 /// pose-only EKF (odometry noise per leg; range–bearing updates from visible landmarks
-/// with their covariance added to the measurement noise). O(T·L).
+/// with their covariance added to the measurement noise). O(T·L). `params` should have
+/// passed [`NbvParams::validate`] (as in [`decide`]).
 pub fn path_collision_risk(
     path: &[[f64; 2]],
     belief: &Belief,
@@ -169,10 +228,13 @@ pub fn path_collision_risk(
     let mut pose = belief.pose();
     let mut p: Matrix3<f64> = belief.pose_covariance();
     let mut worst: f64 = 0.0;
+    // Valid parameters have path_step >= 0.01 (see NbvParams::validate); the floor only
+    // keeps a direct call with an unchecked step from looping without end.
+    let step = params.path_step.max(1e-3);
     let mut pts: Vec<Pose2> = Vec::new();
     for w in path.windows(2) {
         let seg = dist(w[0], w[1]);
-        let n = (seg / params.path_step).ceil().max(1.0) as usize;
+        let n = (seg / step).ceil().max(1.0) as usize;
         let th = (w[1][1] - w[0][1]).atan2(w[1][0] - w[0][0]);
         for k in 1..=n {
             let t = k as f64 / n as f64;
@@ -228,13 +290,15 @@ pub fn path_collision_risk(
 }
 
 /// One planning decision over a context and a PRM (grown/validated lazily in place).
-/// O(C·T_v·S) for C candidates, plus the PRM search.
+/// O(C·T_v·S) for C candidates, plus the PRM search. The parameters are checked first
+/// ([`NbvParams::validate`]).
 pub fn decide(
     ctx: &PlanContext<'_>,
     prm: &mut Prm,
     params: &NbvParams,
 ) -> Result<Decision, PlannerError> {
     let t0 = Instant::now();
+    params.validate()?;
     let checker = DiscChecker::new(ctx.obstacles, params.robot_radius)
         .map_err(|e| PlannerError::Topo(e.to_string()))?;
     let robot = ctx.belief.pose();
@@ -485,6 +549,7 @@ impl NbvPlanner {
         bounds: [f64; 4],
         params: PlannerParams,
     ) -> Result<Self, PlannerError> {
+        params.nbv.validate().map_err(|e| within("nbv", e))?;
         crate::error::check_finite("bounds", &bounds)?;
         if bounds[0] >= bounds[2] || bounds[1] >= bounds[3] {
             return Err(PlannerError::invalid(
@@ -685,5 +750,102 @@ impl NbvPlanner {
             pose: self.belief.pose(),
             done: self.done,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn field_of(r: Result<(), PlannerError>) -> String {
+        match r {
+            Err(PlannerError::Invalid { field, .. }) | Err(PlannerError::NotFinite { field }) => {
+                field
+            }
+            other => panic!("expected a parameter error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn validate_accepts_defaults_and_names_bad_fields() {
+        assert!(NbvParams::default().validate().is_ok());
+        assert!(PlannerParams::default().nbv.validate().is_ok());
+        // The exploration loop reports every candidate.
+        let all = NbvParams {
+            report_top: usize::MAX,
+            ..NbvParams::default()
+        };
+        assert!(all.validate().is_ok());
+        // Growth off with no growth samples is fine.
+        let off = NbvParams {
+            grow_rounds: 0,
+            grow_samples: 0,
+            ..NbvParams::default()
+        };
+        assert!(off.validate().is_ok());
+        type Case = (fn(&mut NbvParams), &'static str);
+        let cases: Vec<Case> = vec![
+            (|p| p.info_weight = -1.0, "info_weight"),
+            (|p| p.explore_weight = f64::NAN, "explore_weight"),
+            (|p| p.collision_weight = f64::INFINITY, "collision_weight"),
+            (|p| p.path_weight = -0.05, "path_weight"),
+            (|p| p.collision_top = 0, "collision_top"),
+            (|p| p.collision_top = 1 << 40, "collision_top"),
+            (|p| p.path_step = 0.0, "path_step"),
+            (|p| p.path_step = 1e-9, "path_step"),
+            (|p| p.robot_radius = -0.2, "robot_radius"),
+            (|p| p.landmark_clearance = f64::NAN, "landmark_clearance"),
+            (|p| p.report_top = 0, "report_top"),
+            (|p| p.min_reachable_fraction = 1.5, "min_reachable_fraction"),
+            (
+                |p| p.min_reachable_fraction = -0.1,
+                "min_reachable_fraction",
+            ),
+            (|p| p.grow_samples = 0, "grow_samples"),
+            (|p| p.grow_samples = usize::MAX, "grow_samples"),
+            (|p| p.grow_rounds = 1_000_000, "grow_rounds"),
+            (|p| p.candidates.ring_radii.clear(), "candidates.ring_radii"),
+            (
+                |p| p.candidates.ring_radii[2] = -3.0,
+                "candidates.ring_radii[2]",
+            ),
+            (|p| p.gain.alpha = f64::NAN, "gain.alpha"),
+            (|p| p.gain.outer_samples = 1 << 30, "gain.outer_samples"),
+            (
+                |p| p.gain.estimator.fast.sigma_scale = 0.0,
+                "gain.estimator.fast.sigma_scale",
+            ),
+            (|p| p.prm.samples = 0, "prm.samples"),
+            (|p| p.prm.bridge_fraction = 2.0, "prm.bridge_fraction"),
+        ];
+        for (set, want) in cases {
+            let mut p = NbvParams::default();
+            set(&mut p);
+            assert_eq!(field_of(p.validate()), want);
+        }
+    }
+
+    #[test]
+    fn entry_points_refuse_bad_params() {
+        let mut params = PlannerParams::default();
+        params.nbv.path_step = 0.0;
+        let r = NbvPlanner::new(
+            Pose2::new(1.0, 1.0, 0.0),
+            Matrix3::identity() * 1e-4,
+            [0.0, 0.0, 10.0, 10.0],
+            params,
+        );
+        assert_eq!(field_of(r.map(|_| ())), "nbv.path_step");
+        // decide checks before doing any work.
+        let sc = crate::scenario::random_scenario(6, 1).unwrap();
+        let good = NbvParams::default();
+        let mut prm = sc.roadmap(&good).unwrap();
+        let bad = NbvParams {
+            min_reachable_fraction: f64::NAN,
+            ..good.clone()
+        };
+        let err = decide(&sc.context(), &mut prm, &bad).map(|_| ());
+        assert_eq!(field_of(err), "min_reachable_fraction");
+        assert!(decide(&sc.context(), &mut prm, &good).is_ok());
     }
 }

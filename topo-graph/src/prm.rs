@@ -110,15 +110,27 @@ impl Default for PrmParams {
 }
 
 impl PrmParams {
-    fn validate(&self) -> Result<(), TopoError> {
-        if self.join_candidates == 0 {
-            return Err(TopoError::param("join_candidates", "must be at least 1"));
-        }
-        if self.attempts_per_sample == 0 {
-            return Err(TopoError::param(
-                "attempts_per_sample",
-                "must be at least 1",
-            ));
+    /// Check every field's range ([`Prm::build`] calls this). Ranges: `samples` in
+    /// 1..=1 000 000; `join_candidates` in 1..=10 000; `shortcut_attempts` ≤ 1 000 000;
+    /// `smoothing_rounds` ≤ 1000; `attempts_per_sample` in 1..=100 000; `bridge_fraction`
+    /// in [0, 1]; `bridge_sigma` finite and > 0; `growth_rounds` ≤ 100; `connection.k` (for
+    /// [`Connection::KNearest`]) in 1..=10 000. O(1).
+    ///
+    /// # Errors
+    /// [`TopoError::InvalidParameter`] naming the first field out of range.
+    pub fn validate(&self) -> Result<(), TopoError> {
+        let counts = [
+            ("samples", self.samples, 1, 1_000_000),
+            ("join_candidates", self.join_candidates, 1, 10_000),
+            ("shortcut_attempts", self.shortcut_attempts, 0, 1_000_000),
+            ("smoothing_rounds", self.smoothing_rounds, 0, 1000),
+            ("attempts_per_sample", self.attempts_per_sample, 1, 100_000),
+            ("growth_rounds", self.growth_rounds, 0, 100),
+        ];
+        for (name, v, lo, hi) in counts {
+            if !(lo..=hi).contains(&v) {
+                return Err(TopoError::param(name, format!("{v} is not in {lo}..={hi}")));
+            }
         }
         if !(0.0..=1.0).contains(&self.bridge_fraction) {
             return Err(TopoError::param("bridge_fraction", "must be in [0, 1]"));
@@ -126,8 +138,13 @@ impl PrmParams {
         if !(self.bridge_sigma.is_finite() && self.bridge_sigma > 0.0) {
             return Err(TopoError::param("bridge_sigma", "must be positive"));
         }
-        if let Connection::KNearest { k: 0 } = self.connection {
-            return Err(TopoError::param("connection.k", "must be at least 1"));
+        if let Connection::KNearest { k } = self.connection
+            && !(1..=10_000).contains(&k)
+        {
+            return Err(TopoError::param(
+                "connection.k",
+                format!("{k} is not in 1..=10000"),
+            ));
         }
         Ok(())
     }
@@ -1229,5 +1246,69 @@ mod tests {
         let rep = prm.repair(&c, &[(p(5.0, 4.5), p(5.0, 6.0))], 0.2);
         assert!(rep.edges_restored > 0);
         assert!(prm.plan(&c, p(1.0, 1.0), p(9.0, 1.0)).is_ok());
+    }
+
+    #[test]
+    fn params_validate_names_the_field() {
+        assert!(PrmParams::default().validate().is_ok());
+        let name_of = |q: PrmParams| match q.validate() {
+            Err(TopoError::InvalidParameter { name, .. }) => name,
+            other => panic!("expected InvalidParameter, got {other:?}"),
+        };
+        let d = PrmParams::default;
+        assert_eq!(name_of(PrmParams { samples: 0, ..d() }), "samples");
+        assert_eq!(
+            name_of(PrmParams {
+                samples: 10_000_000,
+                ..d()
+            }),
+            "samples"
+        );
+        assert_eq!(
+            name_of(PrmParams {
+                join_candidates: 0,
+                ..d()
+            }),
+            "join_candidates"
+        );
+        assert_eq!(
+            name_of(PrmParams {
+                growth_rounds: 1000,
+                ..d()
+            }),
+            "growth_rounds"
+        );
+        assert_eq!(
+            name_of(PrmParams {
+                bridge_fraction: f64::NAN,
+                ..d()
+            }),
+            "bridge_fraction"
+        );
+        assert_eq!(
+            name_of(PrmParams {
+                bridge_sigma: -1.0,
+                ..d()
+            }),
+            "bridge_sigma"
+        );
+        assert_eq!(
+            name_of(PrmParams {
+                connection: Connection::KNearest { k: 0 },
+                ..d()
+            }),
+            "connection.k"
+        );
+        // Prm::build refuses them too, without panicking.
+        let o = wall_world();
+        let c = DiscChecker::new(&o, 0.2).unwrap();
+        let bad = PrmParams {
+            attempts_per_sample: 0,
+            ..d()
+        };
+        assert!(matches!(
+            Prm::build(&c, p(0.0, 0.0), p(10.0, 6.0), bad),
+            Err(TopoError::InvalidParameter { .. })
+        ));
     }
 }
