@@ -118,3 +118,17 @@ fn bench_nbv_rejects_missing_world() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--world"));
 }
+
+#[test]
+fn bench_nbv_rejects_bad_params_naming_the_field() {
+    let dir = std::env::temp_dir().join(format!("qx-bench-nbv-params-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("bad.json");
+    std::fs::write(&p, r#"{"gain": {"alpha": -1.0}}"#).unwrap();
+    let out = run(&["bench", "nbv", "--params", p.to_str().unwrap()], "");
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("gain.alpha"), "{err}");
+    assert!(out.stdout.is_empty());
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -15,7 +15,7 @@
 //! spaced), bearings and move headings simulated with their noise by
 //! [`qmap::estimate::simulate_views`], and views the estimator rejects skipped, as a host
 //! map skips them. The camera's direction at a recorded view is a gauge (every measurement
-//! is relative to it): it faces the triplet. Gain = Σ max(0, E[ISC_post] − present ISC)
+//! is relative to it): it faces the triplet. Gain = Σ max(0, E\[ISC_post\] − present ISC)
 //! over those triplets (present = the host's ISC, else the estimator's after the recorded
 //! views), plus the stage-A gain of the other triplets it sees, plus the composition term
 //! recomputed from the new posteriors. Draws, simulated noise and estimator seeds depend

@@ -58,7 +58,7 @@ pub fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
     (a[0] - b[0]).hypot(a[1] - b[1])
 }
 
-/// Distance from `p` to the segment `a`–`b`, and the parameter t∈[0,1] of the nearest point.
+/// Distance from `p` to the segment `a`–`b`, and the parameter t∈\[0,1\] of the nearest point.
 pub fn point_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> (f64, f64) {
     let vx = b[0] - a[0];
     let vy = b[1] - a[1];

@@ -550,6 +550,14 @@ impl NbvPlanner {
         params: PlannerParams,
     ) -> Result<Self, PlannerError> {
         params.nbv.validate().map_err(|e| within("nbv", e))?;
+        crate::error::check_range(
+            "min_view_spacing",
+            params.min_view_spacing,
+            0.0,
+            f64::INFINITY,
+        )?;
+        crate::error::check_range("min_info_gain", params.min_info_gain, 0.0, f64::INFINITY)?;
+        crate::error::check_count("replan_period", params.replan_period, 0, 1_000_000)?;
         crate::error::check_finite("bounds", &bounds)?;
         if bounds[0] >= bounds[2] || bounds[1] >= bounds[3] {
             return Err(PlannerError::invalid(
@@ -836,6 +844,30 @@ mod tests {
             params,
         );
         assert_eq!(field_of(r.map(|_| ())), "nbv.path_step");
+        for (bad, field) in [
+            (
+                PlannerParams {
+                    min_view_spacing: -0.1,
+                    ..PlannerParams::default()
+                },
+                "min_view_spacing",
+            ),
+            (
+                PlannerParams {
+                    min_info_gain: f64::NAN,
+                    ..PlannerParams::default()
+                },
+                "min_info_gain",
+            ),
+        ] {
+            let r = NbvPlanner::new(
+                Pose2::new(1.0, 1.0, 0.0),
+                Matrix3::identity() * 1e-4,
+                [0.0, 0.0, 10.0, 10.0],
+                bad,
+            );
+            assert_eq!(field_of(r.map(|_| ())), field);
+        }
         // decide checks before doing any work.
         let sc = crate::scenario::random_scenario(6, 1).unwrap();
         let good = NbvParams::default();

@@ -90,6 +90,11 @@ pub fn run(args: Args) -> CliResult {
         Some(p) => super::parse_json(&super::read_file(p)?, &p.to_string_lossy())?,
         None => NbvParams::default(),
     };
+    if let Some(p) = &args.params {
+        params
+            .validate()
+            .map_err(|e| CliError::bad(format!("--params {}: {e}", p.to_string_lossy())))?;
+    }
     let mut rows = Vec::new();
     if let Some(path) = &args.world {
         let name = path.to_string_lossy().to_string();
