@@ -7,12 +7,14 @@
 //!   along its chord (so the swept disc is a capsule and collision tests are exact),
 //!   odometry whose error variance grows linearly with distance and rotation, a bearing
 //!   camera (field of view, range, occlusion by a ray cast to the landmark's centre,
-//!   Gaussian azimuth noise) and a range scanner, all seeded (`ChaCha8Rng`).
+//!   Gaussian azimuth noise, and a Gaussian range per landmark unless `camera_range` is
+//!   off: a depth camera) and a range scanner, all seeded (`ChaCha8Rng`).
 //! - [`geom`]: independent exact planar geometry used to validate worlds and to audit
 //!   trajectories for collisions.
 //! - [`explore`]: the closed loop — simulator → EKF belief (`planner::belief`) →
 //!   keyframe views pooled per canonical triplet, a spread-out subset of them solved
-//!   jointly with its Laplace posterior ([`qualmap`], `qmap::refine`) and greedy
+//!   jointly — azimuths, ranges and the filter's keyframe poses as priors — with its
+//!   Laplace posterior ([`qualmap`], `qmap::refine::refine_triplet_posed`) and greedy
 //!   composition to unseen triplets
 //!   (`qmap::graph`) → obstacle surfaces from scans ([`surfaces`]) and a coverage grid
 //!   ([`coverage`]) → a [`explore::Policy`] decision (`nbv` = `planner::nbv` in [`nbv`];

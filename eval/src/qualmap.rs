@@ -307,6 +307,11 @@ impl QualMap {
     /// Add one keyframe: the camera pose estimate `[x, y, θ]` and the measured azimuth
     /// of every landmark seen there (id → rad). Returns the triplets whose estimate
     /// changed. `O(k³ · estimator)` for `k` landmarks seen.
+    ///
+    /// Without a covariance, the pose priors (on by default) take the pose as known to
+    /// the floors `pose_floor_m` and `pose_floor_deg` alone: pass the filter's covariance
+    /// with [`QualMap::add_keyframe_with_covariance`], or turn `pose_priors` off for rough
+    /// poses such as raw odometry.
     pub fn add_keyframe(
         &mut self,
         pose: [f64; 3],
