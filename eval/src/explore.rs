@@ -426,7 +426,10 @@ impl Policy for RandomPolicy {
 
 /// Would the forward motion of this tick (plus `lookahead`) bring a disc of `radius`
 /// within `margin` of a scan return? Pure geometry in the robot frame: the chord of
-/// the commanded arc, extended by `lookahead`, against every return point. `O(N)`.
+/// the commanded arc, extended by `lookahead`, against every return point. When the
+/// robot is already that close to a surface, only a motion that reduces its clearance
+/// (the distance to the nearest return) counts as unsafe, so it can still drive along
+/// or away from the surface. `O(N)`.
 pub fn motion_unsafe(
     scan: &RangeScan,
     v: f64,
@@ -454,12 +457,18 @@ pub fn motion_unsafe(
         };
     let a = Point::new(0.0, 0.0);
     let b = Point::new(len * dir.cos(), len * dir.sin());
-    scan.angles.iter().zip(&scan.ranges).any(|(ang, r)| {
-        r.is_some_and(|r| {
+    // Closest return to the swept segment, and to the robot now.
+    let (mut swept, mut now) = (f64::INFINITY, f64::INFINITY);
+    for (ang, r) in scan.angles.iter().zip(&scan.ranges) {
+        if let Some(r) = *r {
             let p = Point::new(r * ang.cos(), r * ang.sin());
-            crate::geom::point_segment_distance(&p, &a, &b) < radius + margin
-        })
-    })
+            swept = swept.min(crate::geom::point_segment_distance(&p, &a, &b));
+            now = now.min(r);
+        }
+    }
+    // swept ≤ now always (the segment starts at the centre); equal when the motion does
+    // not reduce the clearance.
+    swept < radius + margin && swept < now - 1e-9
 }
 
 struct Loop {
@@ -840,8 +849,15 @@ pub fn run_with_policy(
                     // more clearance than the path was planned with (a decision next to a
                     // wall plans with a shrunk disc), or a freshly planned path would be
                     // "blocked" at once and the decision budget burnt on the spot.
+                    // Likewise where the robot now sits closer to the (re-estimated)
+                    // surfaces than that: the check shrinks to its clearance, as the
+                    // planner does at a decision.
                     let known = lp.known_set()?;
-                    let check_radius = (robot.radius + 0.5 * params.inflation).min(radius);
+                    let here = known.distance(pt(pose.xy()));
+                    let mut check_radius = (robot.radius + 0.5 * params.inflation).min(radius);
+                    if here.is_finite() && here < check_radius + 0.01 {
+                        check_radius = (here - 0.01).clamp(0.5 * robot.radius, check_radius);
+                    }
                     let checker = DiscChecker::new(&known, check_radius).map_err(up)?;
                     let rest = remaining_path(lp.pursuit.path(), pose.xy());
                     if !rest
@@ -923,4 +939,59 @@ fn remaining_path(path: &[[f64; 2]], p: [f64; 2]) -> Vec<[f64; 2]> {
     let mut out = vec![p];
     out.extend_from_slice(&path[best.1 + 1..]);
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A scan of a straight wall `y = c` in the robot frame (beams every degree).
+    fn wall(c: f64) -> RangeScan {
+        let angles: Vec<f64> = (0..360).map(|k| (k as f64).to_radians()).collect();
+        let ranges = angles
+            .iter()
+            .map(|a: &f64| {
+                let s = a.sin();
+                (s * c > 1e-9).then(|| c / s).filter(|r| *r < 6.0)
+            })
+            .collect();
+        RangeScan {
+            angles,
+            ranges,
+            max_range: 6.0,
+        }
+    }
+
+    #[test]
+    fn motion_toward_a_near_surface_is_unsafe_away_from_it_is_not() {
+        let (r, m, look, dt) = (0.2, 0.04, 0.1, 0.1);
+        // Wall 0.5 m ahead (x = 0.5 as y = 0.5 after turning the scan: use a wall on the
+        // left, y = 0.22, inside radius + margin = 0.24).
+        let near = wall(0.22);
+        // Straight ahead along the wall: the returns beside the robot come no closer.
+        assert!(!motion_unsafe(&near, 0.3, 0.0, dt, r, m, look));
+        // Turning left (towards the wall) brings the disc closer: unsafe.
+        assert!(motion_unsafe(&near, 0.3, 1.5, dt, r, m, look));
+        // Turning right (away) is allowed.
+        assert!(!motion_unsafe(&near, 0.3, -1.5, dt, r, m, look));
+        // A wall well clear on the left: any of the three is fine.
+        let far = wall(0.6);
+        for w in [-1.5, 0.0, 1.5] {
+            assert!(!motion_unsafe(&far, 0.3, w, dt, r, m, look));
+        }
+        // Standing still is always safe.
+        assert!(!motion_unsafe(&near, 0.0, 1.5, dt, r, m, look));
+    }
+
+    #[test]
+    fn a_surface_ahead_within_reach_is_unsafe() {
+        // Rotate the wall scan by −90°: the wall y = 0.3 becomes x = 0.3, straight ahead.
+        let mut s = wall(0.3);
+        for a in s.angles.iter_mut() {
+            *a -= std::f64::consts::FRAC_PI_2;
+        }
+        assert!(motion_unsafe(&s, 0.3, 0.0, 0.1, 0.2, 0.04, 0.1));
+        // Backing away from it is not.
+        assert!(!motion_unsafe(&s, -0.3, 0.0, 0.1, 0.2, 0.04, 0.1));
+    }
 }
