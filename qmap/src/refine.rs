@@ -356,6 +356,62 @@ fn variance_factors(
     (ra > 0.5 || rh > 0.5).then_some((fa, fh))
 }
 
+/// The checks both refinements share: one pose per view (`poses` of them, named `what`),
+/// 3 to `MAX_VIEWS` views, finite azimuths (and headings, when `headings`).
+fn check_views(views: &[View], poses: usize, what: &str, headings: bool) -> Result<(), QmapError> {
+    let n = views.len();
+    if n != poses {
+        return Err(QmapError::WrongLength {
+            what: what.into(),
+            expected: n,
+            got: poses,
+        });
+    }
+    if n < 3 {
+        return Err(QmapError::WrongLength {
+            what: "views for a joint refinement (at least)".into(),
+            expected: 3,
+            got: n,
+        });
+    }
+    if n > crate::estimate::MAX_VIEWS {
+        return Err(QmapError::InvalidParam {
+            name: "views".into(),
+            reason: format!("at most {} views", crate::estimate::MAX_VIEWS),
+        });
+    }
+    for (i, v) in views.iter().enumerate() {
+        let h = if headings {
+            v.heading.unwrap_or(0.0)
+        } else {
+            0.0
+        };
+        if ![v.a, v.b, v.c, h].iter().all(|x| x.is_finite()) {
+            return Err(QmapError::NonFinite {
+                what: format!("view {i}"),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// The variance factor max(1, χ²/dof) (1 when `variance_factor` is off or the problem is
+/// exactly determined); an error when χ²/dof exceeds `max_chi2_per_dof`.
+fn inflation(chi2: f64, dof: usize, params: &RefineParams) -> Result<f64, QmapError> {
+    if dof > 0 && chi2 / dof as f64 > params.max_chi2_per_dof {
+        return Err(QmapError::Inconsistent(format!(
+            "the views contradict each other: chi2/dof = {:.1} > {}",
+            chi2 / dof as f64,
+            params.max_chi2_per_dof
+        )));
+    }
+    Ok(if params.variance_factor && dof > 0 {
+        (chi2 / dof as f64).max(1.0)
+    } else {
+        1.0
+    })
+}
+
 /// Refine one triplet's views jointly and return the Laplace posterior of C's state.
 ///
 /// `views` are the measurements (a heading on every view but the last links it to the
@@ -379,34 +435,7 @@ pub fn refine_triplet(
 ) -> Result<Refined, QmapError> {
     params.validate()?;
     let n = views.len();
-    if n != rough_poses.len() {
-        return Err(QmapError::WrongLength {
-            what: "rough poses (one per view)".into(),
-            expected: n,
-            got: rough_poses.len(),
-        });
-    }
-    if n < 3 {
-        return Err(QmapError::WrongLength {
-            what: "views for a joint refinement (at least)".into(),
-            expected: 3,
-            got: n,
-        });
-    }
-    if n > crate::estimate::MAX_VIEWS {
-        return Err(QmapError::InvalidParam {
-            name: "views".into(),
-            reason: format!("at most {} views", crate::estimate::MAX_VIEWS),
-        });
-    }
-    for (i, v) in views.iter().enumerate() {
-        let h = v.heading.unwrap_or(0.0);
-        if ![v.a, v.b, v.c, h].iter().all(|x| x.is_finite()) {
-            return Err(QmapError::NonFinite {
-                what: format!("view {i}"),
-            });
-        }
-    }
+    check_views(views, rough_poses.len(), "rough poses (one per view)", true)?;
     for (i, p) in rough_poses.iter().enumerate() {
         if !p.iter().all(|x| x.is_finite()) {
             return Err(QmapError::NonFinite {
@@ -492,18 +521,7 @@ pub fn refine_triplet(
     })?;
     let chi2 = r.norm_squared();
     let dof = m.saturating_sub(k);
-    if dof > 0 && chi2 / dof as f64 > params.max_chi2_per_dof {
-        return Err(QmapError::Inconsistent(format!(
-            "the views contradict each other: chi2/dof = {:.1} > {}",
-            chi2 / dof as f64,
-            params.max_chi2_per_dof
-        )));
-    }
-    let inflate = if params.variance_factor && dof > 0 {
-        (chi2 / dof as f64).max(1.0)
-    } else {
-        1.0
-    };
+    let inflate = inflation(chi2, dof, params)?;
     let ci = 3 * n;
     let s00 = cov[(ci, ci)] * inflate;
     let s01 = cov[(ci, ci + 1)] * inflate;
@@ -553,7 +571,7 @@ mod tests {
     use crate::estimate::simulate_views;
 
     /// A scene: world landmarks, camera poses along a path.
-    fn scene(seed: u64) -> ([f64; 2], [f64; 2], [f64; 2], Vec<[f64; 3]>) {
+    pub(super) fn scene(seed: u64) -> ([f64; 2], [f64; 2], [f64; 2], Vec<[f64; 3]>) {
         let mut r = ChaCha8Rng::seed_from_u64(seed);
         let mut pt = || [r.random_range(-3.0..3.0), r.random_range(-3.0..4.0)];
         let (a, b, c) = (pt(), pt(), pt());

@@ -24,7 +24,9 @@
 // `!(x > 0.0)` is used on purpose: it is also true for NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-use super::{LeastSquares, RefineParams, Refined, bearing, solve, triangulate};
+use super::{
+    LeastSquares, RefineParams, Refined, bearing, check_views, inflation, solve, triangulate,
+};
 use crate::dist::Dist;
 use crate::edc::{Frame, NUM_STATES, classify};
 use crate::error::QmapError;
@@ -157,13 +159,7 @@ pub fn refine_triplet_posed(
 ) -> Result<Refined, QmapError> {
     params.validate()?;
     let n = views.len();
-    if n != priors.len() {
-        return Err(QmapError::WrongLength {
-            what: "pose priors (one per view)".into(),
-            expected: n,
-            got: priors.len(),
-        });
-    }
+    check_views(views, priors.len(), "pose priors (one per view)", false)?;
     if let Some(rg) = ranges {
         if rg.len() != n {
             return Err(QmapError::WrongLength {
@@ -181,26 +177,6 @@ pub fn refine_triplet_posed(
             return Err(QmapError::InvalidParam {
                 name: "range_sigma".into(),
                 reason: "must be a finite number > 0".into(),
-            });
-        }
-    }
-    if n < 3 {
-        return Err(QmapError::WrongLength {
-            what: "views for a joint refinement (at least)".into(),
-            expected: 3,
-            got: n,
-        });
-    }
-    if n > crate::estimate::MAX_VIEWS {
-        return Err(QmapError::InvalidParam {
-            name: "views".into(),
-            reason: format!("at most {} views", crate::estimate::MAX_VIEWS),
-        });
-    }
-    for (i, v) in views.iter().enumerate() {
-        if ![v.a, v.b, v.c].iter().all(|x| x.is_finite()) {
-            return Err(QmapError::NonFinite {
-                what: format!("view {i}"),
             });
         }
     }
@@ -284,18 +260,7 @@ pub fn refine_triplet_posed(
         })?;
     let chi2 = r.norm_squared();
     let dof = m - k;
-    if dof > 0 && chi2 / dof as f64 > params.max_chi2_per_dof {
-        return Err(QmapError::Inconsistent(format!(
-            "the views contradict each other: chi2/dof = {:.1} > {}",
-            chi2 / dof as f64,
-            params.max_chi2_per_dof
-        )));
-    }
-    let inflate = if params.variance_factor && dof > 0 {
-        (chi2 / dof as f64).max(1.0)
-    } else {
-        1.0
-    };
+    let inflate = inflation(chi2, dof, params)?;
     let li = 3 * n;
     let mean = x.rows(li, 6).into_owned();
     let s6 = cov.view((li, li), (6, 6)).into_owned() * inflate;
@@ -367,6 +332,7 @@ pub fn refine_triplet_posed(
 
 #[cfg(test)]
 mod tests {
+    use super::super::tests::scene;
     use super::*;
     use crate::estimate::simulate_views;
 
@@ -375,20 +341,6 @@ mod tests {
             pose: p,
             cov: [[s * s, 0.0, 0.0], [0.0, s * s, 0.0], [0.0, 0.0, sth * sth]],
         }
-    }
-
-    /// Landmarks and a path of camera poses.
-    fn scene(seed: u64) -> ([f64; 2], [f64; 2], [f64; 2], Vec<[f64; 3]>) {
-        let mut r = ChaCha8Rng::seed_from_u64(seed);
-        let mut pt = || [r.random_range(-3.0..3.0), r.random_range(-3.0..4.0)];
-        let (a, b, c) = (pt(), pt(), pt());
-        let poses = (0..6)
-            .map(|k| {
-                let p = pt();
-                [p[0], p[1], 0.3 * k as f64]
-            })
-            .collect();
-        (a, b, c, poses)
     }
 
     #[test]
