@@ -70,9 +70,11 @@ pub struct QualMapParams {
     /// With `refine`: run the chain `method` on the views the refinement refuses (see the
     /// module documentation; off by default).
     pub chain_fallback: bool,
-    /// Azimuth noise assumed by the estimator (degrees).
+    /// Azimuth noise assumed by the estimator (degrees; an exploration run replaces it by
+    /// the sensor's with `noise_from_sensor`).
     pub azimuth_noise_deg: f64,
-    /// Heading noise assumed by the estimator (degrees).
+    /// Heading noise assumed by the estimator (degrees; not used with `pose_priors`, whose
+    /// poses carry the relative motion).
     pub heading_noise_deg: f64,
     /// Views one estimate uses at most (farthest-point sample of the pooled views).
     pub max_views: usize,
