@@ -117,6 +117,16 @@ pub struct ExploreParams {
     pub safety_margin: f64,
     /// Look-ahead of the safety check beyond this tick's motion (m).
     pub safety_lookahead: f64,
+    /// Recovery: after this many decisions in a row that ended blocked with the robot
+    /// moving less than `escape_distance`, back away from the nearest scan return before
+    /// the next decision (0 turns recovery off).
+    pub escape_after: usize,
+    /// Recovery: distance to drive away (m).
+    pub escape_distance: f64,
+    /// Recovery: driving speed (m/s).
+    pub escape_speed: f64,
+    /// Recovery: ticks at most.
+    pub escape_ticks: usize,
     /// Radius assumed for the landmark cylinders in the known map (m).
     pub landmark_radius: f64,
     /// A triplet counts as known at this ISC.
@@ -138,6 +148,9 @@ pub struct ExploreParams {
     pub frontier_min_cells: usize,
     /// Goals within this distance of a failed goal are skipped (m).
     pub failed_goal_radius: f64,
+    /// A goal reached again within `failed_goal_radius` of an earlier reached goal joins
+    /// the failed goals.
+    pub fail_revisited_goals: bool,
     /// Random policy: samples drawn per decision.
     pub random_samples: usize,
     /// NBV policy: stop when the best candidate's expected gain is below this.
@@ -162,6 +175,10 @@ impl Default for ExploreParams {
             inflation: 0.12,
             safety_margin: 0.04,
             safety_lookahead: 0.1,
+            escape_after: 2,
+            escape_distance: 0.3,
+            escape_speed: 0.15,
+            escape_ticks: 80,
             landmark_radius: 0.15,
             known_isc: 0.8,
             qualmap: QualMapParams::default(),
@@ -175,6 +192,7 @@ impl Default for ExploreParams {
             coverage_cell: 0.25,
             frontier_min_cells: 4,
             failed_goal_radius: 0.6,
+            fail_revisited_goals: true,
             random_samples: 40,
             nbv_min_gain: 0.05,
             nbv: planner::nbv::NbvParams::default(),
@@ -194,12 +212,17 @@ impl ExploreParams {
         if self.scan_every == 0 {
             return Err(EvalError::param("scan_every", "must be at least 1"));
         }
+        if self.escape_ticks > 10_000 {
+            return Err(EvalError::param("escape_ticks", "must be at most 10000"));
+        }
         for (f, v) in [
             ("keyframe_distance", self.keyframe_distance),
             ("keyframe_rotation", self.keyframe_rotation),
             ("replan_period", self.replan_period),
             ("stuck_time", self.stuck_time),
             ("coverage_cell", self.coverage_cell),
+            ("escape_distance", self.escape_distance),
+            ("escape_speed", self.escape_speed),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(EvalError::param(f, "must be positive and finite"));
@@ -575,6 +598,79 @@ impl Loop {
         Ok(obs)
     }
 
+    /// One simulator tick with command `cmd`: odometry into the belief, a camera
+    /// observation, a scan, and (every `scan_every` ticks) the scan into the known
+    /// surfaces. Returns the observation and whether new surfaces were added.
+    fn tick(&mut self, cmd: Command) -> Result<(Vec<BearingObs>, bool), EvalError> {
+        let out = self.sim.step(cmd);
+        self.belief
+            .predict(BeliefOdometry {
+                ds: out.odometry.ds,
+                dtheta: out.odometry.dtheta,
+            })
+            .map_err(up)?;
+        let obs = self.observe()?;
+        self.last_scan = self.sim.scan();
+        let mut fresh = false;
+        if self.sim.ticks().is_multiple_of(self.params.scan_every) {
+            let before = self.changed.len();
+            self.integrate_scan()?;
+            fresh = self.changed.len() > before;
+        }
+        Ok((obs, fresh))
+    }
+
+    /// Take a keyframe when the robot moved or turned enough since the last one.
+    fn keyframe_if_due(&mut self, obs: &[BearingObs]) -> Result<(), EvalError> {
+        let pose = self.belief.pose();
+        let moved =
+            ((pose.x - self.last_key.x).powi(2) + (pose.y - self.last_key.y).powi(2)).sqrt();
+        let turned = wrap_angle(pose.theta - self.last_key.theta).abs();
+        if moved >= self.params.keyframe_distance || turned >= self.params.keyframe_rotation {
+            self.keyframe(obs)?;
+        }
+        Ok(())
+    }
+
+    /// Recovery from a spot where every path is refused (move_base style): turn away from
+    /// the nearest scan return and drive `escape_distance` at `escape_speed`, with the
+    /// reactive safety check, for at most `escape_ticks` ticks. Returns the distance
+    /// driven. `O(escape_ticks · tick)`.
+    fn escape(&mut self, robot: &crate::world::RobotSpec) -> Result<f64, EvalError> {
+        let Some((ang, _)) = self
+            .last_scan
+            .angles
+            .iter()
+            .zip(&self.last_scan.ranges)
+            .filter_map(|(a, r)| r.map(|r| (*a, r)))
+            .min_by(|x, y| x.1.total_cmp(&y.1))
+        else {
+            return Ok(0.0);
+        };
+        let start = self.belief.pose();
+        let target = wrap_angle(start.theta + ang + std::f64::consts::PI);
+        let p = &self.params;
+        let (dt, speed, yaw) = (p.sim.dt, p.escape_speed, robot.max_yaw_rate);
+        let (ticks, distance) = (p.escape_ticks, p.escape_distance);
+        let (margin, look) = (p.safety_margin, p.safety_lookahead);
+        for _ in 0..ticks {
+            let est = self.belief.pose();
+            if (est.x - start.x).hypot(est.y - start.y) >= distance {
+                break;
+            }
+            let err = wrap_angle(target - est.theta);
+            let omega = (2.0 * err).clamp(-yaw, yaw);
+            let v = if err.abs() > 0.25 { 0.0 } else { speed };
+            if motion_unsafe(&self.last_scan, v, omega, dt, robot.radius, margin, look) {
+                break;
+            }
+            let (obs, _) = self.tick(Command { v, omega })?;
+            self.keyframe_if_due(&obs)?;
+        }
+        let end = self.belief.pose();
+        Ok((end.x - start.x).hypot(end.y - start.y))
+    }
+
     fn keyframe(&mut self, obs: &[BearingObs]) -> Result<(), EvalError> {
         let az: BTreeMap<u32, f64> = obs.iter().map(|b| (b.id, b.azimuth)).collect();
         let pose = self.pose_arr();
@@ -680,6 +776,9 @@ pub fn run_with_policy(
     let mut planning: Vec<f64> = Vec::new();
     let mut failed: Vec<[f64; 2]> = Vec::new();
     let mut reason = "start".to_string();
+    let mut blocked_streak = 0usize;
+    let mut reached: Vec<[f64; 2]> = Vec::new();
+    let mut decision_start_length = 0.0;
     let stop_reason: String;
     let mut last_obs: Vec<BearingObs>;
 
@@ -695,6 +794,18 @@ pub fn run_with_policy(
             stop_reason = format!("tick budget reached ({} ticks)", params.max_ticks);
             break;
         }
+        // Recover from a spot where paths keep being refused.
+        let driven = lp.sim.path_length() - decision_start_length;
+        blocked_streak = if reason == "path_blocked" && driven < params.escape_distance {
+            blocked_streak + 1
+        } else {
+            0
+        };
+        if params.escape_after > 0 && blocked_streak >= params.escape_after {
+            lp.escape(&robot)?;
+            blocked_streak = 0;
+        }
+        decision_start_length = lp.sim.path_length();
         // Decide.
         let t0 = Instant::now();
         lp.qualmap.propagate(&PropMethod::Greedy)?;
@@ -806,6 +917,17 @@ pub fn run_with_policy(
             let clearance = |p: [f64; 2]| known_ref.distance(pt(p)) - robot.radius;
             let cmd = lp.pursuit.step(est, dt, &clearance).map_err(up)?;
             if cmd.status == PursuitStatus::Arrived {
+                // A goal reached a second time did not deliver what it promised the
+                // first time (the policy's prediction of what is seen there is off, e.g.
+                // an unmapped occluder): it joins the failed goals, which breaks an
+                // oscillation between two such places.
+                let g = decision.goal;
+                let near =
+                    |r: &[f64; 2]| (r[0] - g[0]).hypot(r[1] - g[1]) < params.failed_goal_radius;
+                if params.fail_revisited_goals && reached.iter().any(near) {
+                    failed.push(g);
+                }
+                reached.push(g);
                 reason = "goal_reached".into();
                 continue 'decisions;
             }
@@ -831,51 +953,34 @@ pub fn run_with_policy(
             } else {
                 blocked_ticks = 0;
             }
-            let out = lp.sim.step(Command { v, omega });
-            lp.belief
-                .predict(BeliefOdometry {
-                    ds: out.odometry.ds,
-                    dtheta: out.odometry.dtheta,
-                })
-                .map_err(up)?;
-            last_obs = lp.observe()?;
-            lp.last_scan = lp.sim.scan();
+            let (obs, fresh) = lp.tick(Command { v, omega })?;
+            last_obs = obs;
             let pose = lp.belief.pose();
-            if lp.sim.ticks() % params.scan_every == 0 {
-                let before = lp.changed.len();
-                lp.integrate_scan()?;
-                if lp.changed.len() > before {
-                    // New surfaces: is the rest of the path still free? Checked with no
-                    // more clearance than the path was planned with (a decision next to a
-                    // wall plans with a shrunk disc), or a freshly planned path would be
-                    // "blocked" at once and the decision budget burnt on the spot.
-                    // Likewise where the robot now sits closer to the (re-estimated)
-                    // surfaces than that: the check shrinks to its clearance, as the
-                    // planner does at a decision.
-                    let known = lp.known_set()?;
-                    let here = known.distance(pt(pose.xy()));
-                    let mut check_radius = (robot.radius + 0.5 * params.inflation).min(radius);
-                    if here.is_finite() && here < check_radius + 0.01 {
-                        check_radius = (here - 0.01).clamp(0.5 * robot.radius, check_radius);
-                    }
-                    let checker = DiscChecker::new(&known, check_radius).map_err(up)?;
-                    let rest = remaining_path(lp.pursuit.path(), pose.xy());
-                    if !rest
-                        .windows(2)
-                        .all(|w| checker.motion_valid(pt(w[0]), pt(w[1])))
-                    {
-                        reason = "path_blocked".into();
-                        continue 'decisions;
-                    }
+            if fresh {
+                // New surfaces: is the rest of the path still free? Checked with no
+                // more clearance than the path was planned with (a decision next to a
+                // wall plans with a shrunk disc), or a freshly planned path would be
+                // "blocked" at once and the decision budget burnt on the spot.
+                // Likewise where the robot now sits closer to the (re-estimated)
+                // surfaces than that: the check shrinks to its clearance, as the
+                // planner does at a decision.
+                let known = lp.known_set()?;
+                let here = known.distance(pt(pose.xy()));
+                let mut check_radius = (robot.radius + 0.5 * params.inflation).min(radius);
+                if here.is_finite() && here < check_radius + 0.01 {
+                    check_radius = (here - 0.01).clamp(0.5 * robot.radius, check_radius);
+                }
+                let checker = DiscChecker::new(&known, check_radius).map_err(up)?;
+                let rest = remaining_path(lp.pursuit.path(), pose.xy());
+                if !rest
+                    .windows(2)
+                    .all(|w| checker.motion_valid(pt(w[0]), pt(w[1])))
+                {
+                    reason = "path_blocked".into();
+                    continue 'decisions;
                 }
             }
-            let moved =
-                ((pose.x - lp.last_key.x).powi(2) + (pose.y - lp.last_key.y).powi(2)).sqrt();
-            let turned = wrap_angle(pose.theta - lp.last_key.theta).abs();
-            if moved >= params.keyframe_distance || turned >= params.keyframe_rotation {
-                let o = last_obs.clone();
-                lp.keyframe(&o)?;
-            }
+            lp.keyframe_if_due(&last_obs)?;
             let now = lp.sim.time();
             if now - t_start >= params.replan_period {
                 reason = "period".into();
@@ -993,5 +1098,37 @@ mod tests {
         assert!(motion_unsafe(&s, 0.3, 0.0, 0.1, 0.2, 0.04, 0.1));
         // Backing away from it is not.
         assert!(!motion_unsafe(&s, -0.3, 0.0, 0.1, 0.2, 0.04, 0.1));
+    }
+    #[test]
+    fn escape_backs_a_cornered_robot_away_from_the_wall() {
+        // Robot 0.23 m from the right wall (clearance 0.03 after its radius), facing it.
+        let world = World::from_json(
+            r#"{"name": "box", "bounds": [0, 0, 4, 3], "landmarks": [
+                {"id": 1, "x": 1.0, "y": 1.0, "radius": 0.1},
+                {"id": 2, "x": 1.0, "y": 2.0, "radius": 0.1},
+                {"id": 3, "x": 2.0, "y": 2.5, "radius": 0.1}],
+                "obstacles": [], "start": {"x": 3.77, "y": 1.5, "theta": 0.0}}"#,
+        )
+        .unwrap();
+        let params = ExploreParams::default();
+        let mut lp = Loop::new(&world, &params, 3).unwrap();
+        let before = lp.sim.pose();
+        // Driving on towards the wall is refused by the reactive check...
+        let r = world.robot.radius;
+        let (m, look, dt) = (params.safety_margin, params.safety_lookahead, params.sim.dt);
+        assert!(motion_unsafe(&lp.last_scan, 0.2, 0.0, dt, r, m, look));
+        // ...but the recovery turns away and drives off.
+        let driven = lp.escape(&world.robot).unwrap();
+        let after = lp.sim.pose();
+        assert!(driven >= 0.9 * params.escape_distance, "drove {driven}");
+        assert!(after.x < before.x - 0.2, "{before:?} -> {after:?}");
+        assert_eq!(lp.sim.collisions(), 0);
+        assert_eq!(
+            crate::sim::audit_collisions(&world, lp.sim.trajectory()).len(),
+            0
+        );
+        // Nothing to escape from: no scan return at all (an empty scan).
+        lp.last_scan.ranges.iter_mut().for_each(|r| *r = None);
+        assert_eq!(lp.escape(&world.robot).unwrap(), 0.0);
     }
 }

@@ -157,5 +157,58 @@ fn bad_parameters_are_rejected() {
     };
     let e = run_exploration(&w, PolicyKind::Frontier, 0, &p, &mut |_| {}).unwrap_err();
     assert!(e.to_string().contains("max_steps"));
+    for (p, field) in [
+        (
+            ExploreParams {
+                escape_distance: 0.0,
+                ..Default::default()
+            },
+            "escape_distance",
+        ),
+        (
+            ExploreParams {
+                escape_speed: f64::NAN,
+                ..Default::default()
+            },
+            "escape_speed",
+        ),
+        (
+            ExploreParams {
+                escape_ticks: 1_000_000,
+                ..Default::default()
+            },
+            "escape_ticks",
+        ),
+    ] {
+        let e = run_exploration(&w, PolicyKind::Frontier, 0, &p, &mut |_| {}).unwrap_err();
+        assert!(e.to_string().contains(field), "{e}");
+    }
     assert!("greedy".parse::<PolicyKind>().is_err());
+}
+
+#[test]
+fn a_goal_that_does_not_deliver_is_not_revisited_forever() {
+    // Office, seed 6: two goals in the first room promise views their places do not
+    // give; without `fail_revisited_goals` the robot shuttles between them (7 of 15
+    // landmarks after 20 decisions, 28 m), with it it leaves the room.
+    let w = World::builtin("office").unwrap();
+    let params = ExploreParams {
+        max_steps: 20,
+        ..Default::default()
+    };
+    let rec = run_exploration(&w, PolicyKind::Nbv, 6, &params, &mut |_| {}).unwrap();
+    let traj = rec.trajectory_poses();
+    assert!(audit_collisions(&w, &traj).is_empty());
+    assert!(
+        rec.landmarks_observed.len() >= 13,
+        "{} landmarks, {:.1} m",
+        rec.landmarks_observed.len(),
+        rec.path_length
+    );
+    let off = ExploreParams {
+        fail_revisited_goals: false,
+        ..params
+    };
+    let stuck = run_exploration(&w, PolicyKind::Nbv, 6, &off, &mut |_| {}).unwrap();
+    assert!(stuck.landmarks_observed.len() < rec.landmarks_observed.len());
 }
