@@ -22,8 +22,8 @@
 //! samples the joint Laplace posterior. With `pose_priors` off, `qmap::refine::refine_triplet`
 //! uses the bearings and headings only (the seed's camera-only model; the pose estimates
 //! just start the solver). `bench explore`, nbv, 3 seeds, observed accuracy (arena /
-//! office / field): bearings and headings only 0.946 / 0.602 / 0.845; with pose priors
-//! 0.964 / 0.801 / 0.906; with pose priors and ranges 0.993 / 1.000 / 0.970. The office's
+//! office / field): bearings and headings only 0.942 / 0.681 / 0.843; with pose priors
+//! 0.962 / 0.715 / 0.908; with pose priors and ranges 0.992 / 1.000 / 0.962. The office's
 //! triplets are seen together only through doorways, from a cone a metre or two wide
 //! 4–5 m from the far landmark; with exact poses and 1° azimuths, 30 views from that cone
 //! still get [5, 9, 10] (C 2% of |AB| inside B's circle) right only 64% of the time.
