@@ -19,7 +19,9 @@
 //!   (`qmap::graph`) → obstacle surfaces from scans ([`surfaces`]) and a coverage grid
 //!   ([`coverage`]) → a [`explore::Policy`] decision (`nbv` = `planner::nbv` in [`nbv`];
 //!   `frontier`; `random`) → PRM path (`topo_graph::prm`) → regulated pure pursuit
-//!   (`planner::pursuit`) guarded by a reactive scan check → simulator.
+//!   (`planner::pursuit`) guarded by a reactive scan check → simulator; a robot whose
+//!   paths keep being refused backs away from the nearest surface, and a goal reached a
+//!   second time is not offered again.
 //! - [`record`]: `run.json` and scoring on canonical triplets (a < b < c, AB:C) against
 //!   the truth `qmap::edc::classify` of the world's landmark centres; [`plot`]: the map
 //!   picture (SVG, text-free PNG) and the benchmark plot; [`mod@bench`]: policies × worlds ×
