@@ -767,19 +767,24 @@ impl<'a> GainContext<'a> {
         (present, 1.0 - (1.0 - present) * resid)
     }
 
-    /// (present ISC, expected posterior ISC) of a triplet for a view from `q`.
-    pub fn triplet_posterior(
-        &self,
-        key: &TripletKey,
-        q: [f64; 2],
-    ) -> Result<(f64, f64), PlannerError> {
+    /// The belief indices of a triplet's landmarks; an error names an unknown one.
+    fn key_index(&self, key: &TripletKey) -> Result<[usize; 3], PlannerError> {
         let g = |id: u32| {
             self.index
                 .get(&id)
                 .copied()
                 .ok_or(PlannerError::UnknownLandmark(id))
         };
-        Ok(self.posterior_idx([g(key[0])?, g(key[1])?, g(key[2])?], q))
+        Ok([g(key[0])?, g(key[1])?, g(key[2])?])
+    }
+
+    /// (present ISC, expected posterior ISC) of a triplet for a view from `q`.
+    pub fn triplet_posterior(
+        &self,
+        key: &TripletKey,
+        q: [f64; 2],
+    ) -> Result<(f64, f64), PlannerError> {
+        Ok(self.posterior_idx(self.key_index(key)?, q))
     }
 
     /// Stage-A (present ISC, expected posterior ISC) of every triplet among `visible`
@@ -912,13 +917,7 @@ impl<'a> GainContext<'a> {
         key: &TripletKey,
         q: [f64; 3],
     ) -> Result<(f64, f64, usize), PlannerError> {
-        let g = |id: u32| {
-            self.index
-                .get(&id)
-                .copied()
-                .ok_or(PlannerError::UnknownLandmark(id))
-        };
-        Ok(self.estimator_idx([g(key[0])?, g(key[1])?, g(key[2])?], q))
+        Ok(self.estimator_idx(self.key_index(key)?, q))
     }
 
     fn estimator_idx(&self, ix: [usize; 3], q: [f64; 3]) -> (f64, f64, usize) {

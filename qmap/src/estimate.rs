@@ -1495,17 +1495,7 @@ impl TripletEstimator {
             }
         }
         let n = self.views.len() + 1;
-        let meas: Vec<Meas> = self
-            .views
-            .iter()
-            .chain(std::iter::once(v))
-            .map(|w| Meas {
-                a: w.a,
-                b: w.b,
-                c: w.c,
-                psi: f64::NAN,
-            })
-            .collect();
+        let meas = self.tree_meas(v);
         let mut out: Vec<TreeHyp> = Vec::new();
         let consistent = |poses: &[Pose], fit: &CFit| {
             fit.ray
@@ -1562,16 +1552,10 @@ impl TripletEstimator {
         Ok(out)
     }
 
-    /// Seed-tree sampler: survivors' weights summed per state of their triangulated C
-    /// (spread along the first ray when C is only known to lie on it). O(survivors · n).
-    fn tree_estimate(&self, tree: &[TreeHyp], v: &View) -> Result<Estimate, QmapError> {
-        let n = self.views.len() + 1;
-        let mut geo = self.geo();
-        geo.pos_r = 0.0;
-        let sa = self.sig_az();
-        let inv2s2 = 0.5 / (sa * sa);
-        let meas: Vec<Meas> = self
-            .views
+    /// The seed tree's measurements of the views so far and `v`: azimuths only (its
+    /// headings enter through the motion gate, not the C fit).
+    fn tree_meas(&self, v: &View) -> Vec<Meas> {
+        self.views
             .iter()
             .chain(std::iter::once(v))
             .map(|w| Meas {
@@ -1580,7 +1564,18 @@ impl TripletEstimator {
                 c: w.c,
                 psi: f64::NAN,
             })
-            .collect();
+            .collect()
+    }
+
+    /// Seed-tree sampler: survivors' weights summed per state of their triangulated C
+    /// (spread along the first ray when C is only known to lie on it). O(survivors · n).
+    fn tree_estimate(&self, tree: &[TreeHyp], v: &View) -> Result<Estimate, QmapError> {
+        let n = self.views.len() + 1;
+        let mut geo = self.geo();
+        geo.pos_r = 0.0;
+        let sa = self.sig_az();
+        let inv2s2 = 0.5 / (sa * sa);
+        let meas = self.tree_meas(v);
         let best = tree
             .iter()
             .map(TreeHyp::lw)

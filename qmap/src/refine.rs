@@ -173,6 +173,27 @@ fn triangulate(rays: &[([f64; 2], f64)], min_angle: f64) -> Option<[f64; 2]> {
     x.iter().all(|v| v.is_finite()).then_some(x)
 }
 
+/// Start point of landmark `l` (0 = A, 1 = B, 2 = C): the least-squares intersection of
+/// its rays `θᵢ + φᵢ` from the given camera poses (one per view). O(n).
+fn start_point(
+    views: &[View],
+    poses: impl Iterator<Item = [f64; 3]>,
+    l: usize,
+    min_angle: f64,
+) -> Result<[f64; 2], QmapError> {
+    let rays: Vec<([f64; 2], f64)> = views
+        .iter()
+        .zip(poses)
+        .map(|(v, p)| ([p[0], p[1]], p[2] + [v.a, v.b, v.c][l]))
+        .collect();
+    triangulate(&rays, min_angle).ok_or_else(|| {
+        QmapError::Degenerate(format!(
+            "the rays to landmark {} are nearly parallel: no start point",
+            ["A", "B", "C"][l]
+        ))
+    })
+}
+
 /// One bearing prediction `atan2(X − P) − θ` and its partial derivatives with respect to
 /// P (2), θ and X (2). `None` when X and P coincide.
 fn bearing(p: [f64; 2], th: f64, x: [f64; 2]) -> Option<(f64, [f64; 2], [f64; 2])> {
@@ -455,21 +476,8 @@ pub fn refine_triplet(
 
     // Start: triangulate A, B, C from the rough poses, map into the AB frame.
     let min_angle = params.min_ray_angle_deg.to_radians();
-    let tri = |pick: fn(&View) -> f64, what: &str| {
-        let rays: Vec<([f64; 2], f64)> = views
-            .iter()
-            .zip(rough_poses)
-            .map(|(v, p)| ([p[0], p[1]], p[2] + pick(v)))
-            .collect();
-        triangulate(&rays, min_angle).ok_or_else(|| {
-            QmapError::Degenerate(format!(
-                "the rays to landmark {what} are nearly parallel: no start point"
-            ))
-        })
-    };
-    let a = tri(|v| v.a, "A")?;
-    let b = tri(|v| v.b, "B")?;
-    let c = tri(|v| v.c, "C")?;
+    let tri = |l: usize| start_point(views, rough_poses.iter().copied(), l, min_angle);
+    let (a, b, c) = (tri(0)?, tri(1)?, tri(2)?);
     let frame = Frame::new(a, b)?;
     let k = 3 * n + 2;
     let headings = views[..n - 1]

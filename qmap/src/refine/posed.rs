@@ -25,13 +25,13 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use super::{
-    LeastSquares, RefineParams, Refined, bearing, check_views, inflation, solve, triangulate,
+    LeastSquares, RefineParams, Refined, bearing, check_views, inflation, solve, start_point,
 };
 use crate::dist::Dist;
-use crate::edc::{Frame, NUM_STATES, classify};
+use crate::edc::{Frame, NUM_STATES, try_classify_frame};
 use crate::error::QmapError;
 use crate::estimate::{Noise, View, wrap_angle};
-use nalgebra::{DMatrix, DVector, Matrix3};
+use nalgebra::{DMatrix, DVector, Matrix3, Matrix6, Vector6};
 use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
 use rand_distr::StandardNormal;
@@ -219,21 +219,8 @@ pub fn refine_triplet_posed(
         x[3 * i + 1] = p.pose[1];
         x[3 * i + 2] = p.pose[2];
     }
-    let names = ["A", "B", "C"];
-    for (l, name) in names.iter().enumerate() {
-        let rays: Vec<([f64; 2], f64)> = views
-            .iter()
-            .zip(priors)
-            .map(|(v, p)| {
-                let az = [v.a, v.b, v.c][l];
-                ([p.pose[0], p.pose[1]], p.pose[2] + az)
-            })
-            .collect();
-        let pt = triangulate(&rays, min_angle).ok_or_else(|| {
-            QmapError::Degenerate(format!(
-                "the rays to landmark {name} are nearly parallel: no start point"
-            ))
-        })?;
+    for l in 0..3 {
+        let pt = start_point(views, priors.iter().map(|p| p.pose), l, min_angle)?;
         x[3 * n + 2 * l] = pt[0];
         x[3 * n + 2 * l + 1] = pt[1];
     }
@@ -262,54 +249,48 @@ pub fn refine_triplet_posed(
     let dof = m - k;
     let inflate = inflation(chi2, dof, params)?;
     let li = 3 * n;
-    let mean = x.rows(li, 6).into_owned();
-    let s6 = cov.view((li, li), (6, 6)).into_owned() * inflate;
+    let mean = Vector6::from_iterator(x.rows(li, 6).iter().copied());
+    let s6 = Matrix6::from_fn(|r, c| cov[(li + r, li + c)]) * inflate;
     if !mean.iter().chain(s6.iter()).all(|v| v.is_finite()) {
         return Err(QmapError::Degenerate(
             "the posterior of the landmarks is not finite".into(),
         ));
     }
     let chol = s6
-        .clone()
         .cholesky()
         .map(|c| c.l())
         .or_else(|| {
             // Semi-definite: add a jitter of 1e-12 of the largest variance.
             let j = 1e-12 * s6.diagonal().max().max(1e-300);
-            (s6.clone() + DMatrix::identity(6, 6) * j)
-                .cholesky()
-                .map(|c| c.l())
+            (s6 + Matrix6::identity() * j).cholesky().map(|c| c.l())
         })
         .ok_or_else(|| {
             QmapError::Degenerate("the landmarks' covariance is not positive definite".into())
         })?;
-    let pt = |v: &DVector<f64>, l: usize| [v[2 * l], v[2 * l + 1]];
+    let pt = |v: &Vector6<f64>, l: usize| [v[2 * l], v[2 * l + 1]];
     let frame = Frame::new(pt(&mean, 0), pt(&mean, 1))?;
     let cbar = frame.to_frame(pt(&mean, 2));
 
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut w = [0.0; NUM_STATES];
     let (mut s00, mut s01, mut s11, mut used) = (0.0, 0.0, 0.0, 0.0_f64);
-    let mut z = DVector::zeros(6);
     for _ in 0..params.samples {
-        for zi in z.iter_mut() {
-            *zi = rng.sample(StandardNormal);
-        }
-        let d = &mean + &chol * &z;
-        let (a, b, c) = (pt(&d, 0), pt(&d, 1), pt(&d, 2));
-        let Ok(state) = classify(a, b, c) else {
+        let z = Vector6::from_fn(|_, _| rng.sample(StandardNormal));
+        let d = mean + chol * z;
+        // C in the draw's own AB frame: its state, and the reported covariance.
+        let Ok(f) = Frame::new(pt(&d, 0), pt(&d, 1)) else {
+            continue;
+        };
+        let q = f.to_frame(pt(&d, 2));
+        let Ok(state) = try_classify_frame(q[0], q[1]) else {
             continue;
         };
         w[state.index()] += 1.0;
-        // C in the draw's own AB frame, for the reported covariance.
-        if let Ok(f) = Frame::new(a, b) {
-            let q = f.to_frame(c);
-            let (dx, dy) = (q[0] - cbar[0], q[1] - cbar[1]);
-            s00 += dx * dx;
-            s01 += dx * dy;
-            s11 += dy * dy;
-            used += 1.0;
-        }
+        let (dx, dy) = (q[0] - cbar[0], q[1] - cbar[1]);
+        s00 += dx * dx;
+        s01 += dx * dy;
+        s11 += dy * dy;
+        used += 1.0;
     }
     let distribution = Dist::from_weights(&w)?;
     let used = used.max(1.0);
@@ -334,6 +315,7 @@ pub fn refine_triplet_posed(
 mod tests {
     use super::super::tests::scene;
     use super::*;
+    use crate::edc::classify;
     use crate::estimate::simulate_views;
 
     fn prior(p: [f64; 3], s: f64, sth: f64) -> PosePrior {
