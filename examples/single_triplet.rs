@@ -7,10 +7,10 @@
 
 use std::collections::BTreeMap;
 
-use eval::qualmap::{QualMap, QualMapParams};
 use eval::record::true_state;
 use eval::sim::{Command, Sim, SimParams};
 use eval::world::World;
+use qmap::qualmap::{QualMap, QualMapParams};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let world = World::default_world();

@@ -4,9 +4,9 @@
 use std::collections::BTreeMap;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use eval::qualmap::{QualMap, QualMapParams};
 use eval::sim::{Command, Sim, SimParams};
 use eval::world::World;
+use qmap::qualmap::{QualMap, QualMapParams};
 
 fn sim_tick(c: &mut Criterion) {
     let w = World::builtin("arena").unwrap();

@@ -44,6 +44,15 @@ pub enum EvalError {
     /// A failure inside another qexplore crate, with its message.
     #[error("{0}")]
     Upstream(String),
+    /// A fault of the exploration core or the planner.
+    #[error(transparent)]
+    Planner(#[from] planner::PlannerError),
+    /// A fault of the qualitative map.
+    #[error(transparent)]
+    Qmap(#[from] qmap::error::QmapError),
+    /// A fault of the topological layer.
+    #[error(transparent)]
+    Topo(#[from] topo_graph::TopoError),
 }
 
 /// The error returned by world loading and validation (an alias of [`EvalError`]).

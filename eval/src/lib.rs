@@ -43,14 +43,10 @@
 //! ```
 
 pub mod bench;
-pub mod coverage;
 pub mod error;
 pub mod explore;
 pub mod geom;
-pub mod nbv;
 pub mod plot;
-pub mod qualmap;
 pub mod record;
 pub mod sim;
-pub mod surfaces;
 pub mod world;

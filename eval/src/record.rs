@@ -20,26 +20,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::EvalError;
 use crate::world::{Pose, World};
 
-/// Where a triplet's estimate came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Source {
-    /// Estimated from the robot's own views of the three landmarks.
-    Observed,
-    /// Predicted by composition from other triplets.
-    Composed,
-}
-
-/// One entry of the final qualitative map.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Estimate {
-    /// Triplet `[a, b, c]` (AB:C).
-    pub id: [u32; 3],
-    /// Distribution over the 20 states (index 0 = state 1).
-    pub p: Vec<f64>,
-    /// Observed or composed.
-    pub source: Source,
-}
+pub use qmap::qualmap::{Estimate, Source};
 
 /// Scores on the canonical triplets.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -120,13 +101,7 @@ pub struct StepRecord {
 }
 
 /// A TFG edge (an obstacle surface) for the record and the map plot.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct TfgEdge {
-    /// One end `[x, y]`.
-    pub a: [f64; 2],
-    /// Other end `[x, y]`.
-    pub b: [f64; 2],
-}
+pub type TfgEdge = topo_graph::surfaces::SurfaceEdge;
 
 /// Everything `qexplore explore` writes to `run.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -158,8 +133,13 @@ pub struct RunRecord {
     pub planning_ms: PlanningMs,
     /// One record per planning decision.
     pub steps: Vec<StepRecord>,
-    /// Why the run stopped.
+    /// Why the run stopped: the code of the core's `planner::explorer::StopReason`
+    /// (`decision_budget`, `cycle_budget`, `complete`, `frontiers_blacklisted`,
+    /// `host_request`).
     pub stop_reason: String,
+    /// The stop reason in words.
+    #[serde(default)]
+    pub stop_detail: String,
     /// The final TFG's obstacle surfaces.
     pub tfg_edges: Vec<TfgEdge>,
     /// Number of TFG vertices at the end.

@@ -168,16 +168,7 @@ pub struct BearingObs {
     pub range: Option<f64>,
 }
 
-/// One range scan in the robot frame.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RangeScan {
-    /// Beam angles relative to the heading (rad), evenly spaced from 0.
-    pub angles: Vec<f64>,
-    /// Measured range per beam, `None` when nothing was hit within `max_range`.
-    pub ranges: Vec<Option<f64>>,
-    /// The scanner's maximum range (m).
-    pub max_range: f64,
-}
+pub use topo_graph::scan::RangeScan;
 
 /// Wrap an angle to `(−π, π]`.
 pub fn wrap_angle(a: f64) -> f64 {

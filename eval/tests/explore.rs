@@ -1,17 +1,23 @@
 //! End-to-end exploration: invariants of the run record, determinism, a policy
 //! implemented outside the crate.
 
-use eval::explore::{
-    Decision, DecisionContext, ExploreParams, Policy, PolicyKind, run_exploration, run_with_policy,
-};
+use eval::explore::{ExploreParams, Policy, PolicyKind, run_exploration, run_with_policy};
 use eval::record::{RunRecord, Source, score_estimates, truth_table};
 use eval::sim::audit_collisions;
 use eval::world::World;
+use planner::explorer::{DecisionContext, ExplorerParams, GoalKind, Outcome, Plan, StopReason};
 
 fn short() -> ExploreParams {
+    core(ExplorerParams {
+        max_steps: Some(3),
+        max_ticks: Some(500),
+        ..Default::default()
+    })
+}
+
+fn core(core: ExplorerParams) -> ExploreParams {
     ExploreParams {
-        max_steps: 3,
-        max_ticks: 500,
+        core,
         ..Default::default()
     }
 }
@@ -58,7 +64,12 @@ fn check_invariants(world: &World, rec: &RunRecord) {
         .count();
     assert_eq!(observed, rec.final_score.triplets_observed);
     assert!(!rec.steps.is_empty() && rec.steps.len() <= 3);
-    assert!(!rec.stop_reason.is_empty());
+    assert!(
+        StopReason::CODES.contains(&rec.stop_reason.as_str()),
+        "{}",
+        rec.stop_reason
+    );
+    assert!(!rec.stop_detail.is_empty());
     for w in rec.steps.windows(2) {
         assert!(w[1].t >= w[0].t && w[1].path_length >= w[0].path_length);
     }
@@ -97,8 +108,8 @@ fn frontier_and_random_runs_keep_the_invariants() {
     }
 }
 
-/// A policy written outside the crate: always head 1.5 m ahead of the robot on a
-/// straight line, through the roadmap; stop after two decisions.
+/// A policy written outside the crate: always head 1.5 m ahead of the robot, through
+/// the core's path planner; stop after two decisions.
 struct Ahead {
     calls: usize,
 }
@@ -107,42 +118,32 @@ impl Policy for Ahead {
     fn name(&self) -> &str {
         "ahead"
     }
-    fn decide(
-        &mut self,
-        ctx: DecisionContext<'_>,
-    ) -> Result<Option<Decision>, eval::error::EvalError> {
+    fn decide(&mut self, ctx: &mut DecisionContext<'_>) -> Result<Outcome, planner::PlannerError> {
         self.calls += 1;
         if self.calls > 2 {
-            return Ok(None);
+            return Ok(Outcome::Stop(StopReason::HostRequest));
         }
         let p = ctx.pose;
         let goal = [p.x + 1.5 * p.theta.cos(), p.y + 1.5 * p.theta.sin()];
-        let start = topo_graph::collision::Point::new(p.x, p.y);
-        let map = ctx.prm.cost_map(ctx.checker, start).ok();
-        let path = map.and_then(|m| {
-            m.path_to(
-                ctx.checker,
-                topo_graph::collision::Point::new(goal[0], goal[1]),
-            )
-        });
-        Ok(path.map(|path| Decision {
-            goal,
-            path: path.points.iter().map(|q| [q.x, q.y]).collect(),
-            score: 0.0,
-        }))
-    }
-    fn stop_reason(&self) -> String {
-        "ahead: done".into()
+        Ok(match ctx.path_to(goal) {
+            Some(path) => Outcome::Goal(Plan {
+                goal,
+                path,
+                score: 0.0,
+                kind: GoalKind::Viewpoint,
+            }),
+            None => Outcome::Stop(StopReason::Complete),
+        })
     }
 }
 
 #[test]
 fn a_policy_from_outside_the_crate_drives_the_loop() {
     let w = World::builtin("arena").unwrap();
-    let mut pol = Ahead { calls: 0 };
-    let r = run_with_policy(&w, &mut pol, 0, &short(), &mut |_| {}).unwrap();
+    let pol = Box::new(Ahead { calls: 0 });
+    let r = run_with_policy(&w, pol, 0, &short(), &mut |_| {}).unwrap();
     assert_eq!(r.policy, "ahead");
-    assert_eq!(r.stop_reason, "ahead: done");
+    assert_eq!(r.stop_reason, "host_request");
     assert_eq!(r.steps.len(), 3);
     assert!(r.path_length > 1.0);
     check_invariants(&w, &r);
@@ -151,32 +152,32 @@ fn a_policy_from_outside_the_crate_drives_the_loop() {
 #[test]
 fn bad_parameters_are_rejected() {
     let w = World::default_world();
-    let p = ExploreParams {
-        max_steps: 0,
+    let p = core(ExplorerParams {
+        max_steps: Some(0),
         ..Default::default()
-    };
+    });
     let e = run_exploration(&w, PolicyKind::Frontier, 0, &p, &mut |_| {}).unwrap_err();
     assert!(e.to_string().contains("max_steps"));
     for (p, field) in [
         (
-            ExploreParams {
+            core(ExplorerParams {
                 escape_distance: 0.0,
                 ..Default::default()
-            },
+            }),
             "escape_distance",
         ),
         (
-            ExploreParams {
+            core(ExplorerParams {
                 escape_speed: f64::NAN,
                 ..Default::default()
-            },
+            }),
             "escape_speed",
         ),
         (
-            ExploreParams {
+            core(ExplorerParams {
                 escape_ticks: 1_000_000,
                 ..Default::default()
-            },
+            }),
             "escape_ticks",
         ),
     ] {
@@ -192,10 +193,10 @@ fn a_goal_that_does_not_deliver_is_not_revisited_forever() {
     // give; without `fail_revisited_goals` the robot shuttles between them (7 of 15
     // landmarks after 20 decisions, 28 m), with it it leaves the room.
     let w = World::builtin("office").unwrap();
-    let params = ExploreParams {
-        max_steps: 20,
+    let params = core(ExplorerParams {
+        max_steps: Some(20),
         ..Default::default()
-    };
+    });
     let rec = run_exploration(&w, PolicyKind::Nbv, 6, &params, &mut |_| {}).unwrap();
     let traj = rec.trajectory_poses();
     assert!(audit_collisions(&w, &traj).is_empty());
@@ -205,10 +206,10 @@ fn a_goal_that_does_not_deliver_is_not_revisited_forever() {
         rec.landmarks_observed.len(),
         rec.path_length
     );
-    let off = ExploreParams {
+    let off = core(ExplorerParams {
         fail_revisited_goals: false,
-        ..params
-    };
+        ..params.core.clone()
+    });
     let stuck = run_exploration(&w, PolicyKind::Nbv, 6, &off, &mut |_| {}).unwrap();
     assert!(stuck.landmarks_observed.len() < rec.landmarks_observed.len());
 }

@@ -39,10 +39,10 @@ pub enum PlannerError {
     NothingToExplore,
     /// A failure reported by the topological graph / PRM layer.
     #[error("topological layer: {0}")]
-    Topo(String),
+    Topo(#[from] topo_graph::TopoError),
     /// A failure reported by the qualitative-map layer.
     #[error("qualitative map: {0}")]
-    Qmap(String),
+    Qmap(#[from] qmap::error::QmapError),
 }
 
 impl PlannerError {

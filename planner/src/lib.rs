@@ -59,6 +59,7 @@
 pub mod belief;
 pub mod candidates;
 pub mod error;
+pub mod explorer;
 pub mod focused;
 pub mod focused_bench;
 pub mod gain;

@@ -1,4 +1,4 @@
-//! The next-best-view decision and the embeddable planner.
+//! The next-best-view decision.
 //!
 //! **Score** of a candidate = `w_info·(observed + composed + explore)` − `w_collision·P_max`
 //! − `w_path·cost`, with the gain terms of [`crate::gain`] from its two-stage scorer: stage
@@ -13,14 +13,12 @@
 //! evaluated for the `collision_top` best candidates by the other terms (lazy evaluation:
 //! the penalty only lowers scores); the best of those becomes the goal.
 //!
-//! **Embeddable API.** [`NbvPlanner`] is the one object a host calls each cycle:
-//! odometry and landmark observations (and optionally its own pose estimate) in; a velocity
-//! command from the regulated pure-pursuit controller, and the ranked next-best viewpoints
-//! with their score terms, out. The host also supplies what it maps: known obstacles (e.g.
-//! its TFG's `to_obstacles()`), frontiers, and triplet ISCs from its qualitative map.
-//! No dependency on any simulator.
+//! **Where it runs.** [`decide`] is one decision on the data a host hands it; the
+//! exploration core ([`crate::explorer::Explorer`], through its
+//! [`crate::explorer::NbvPolicy`]) calls it at every decision with the qualitative map,
+//! the known obstacles, the frontiers and the persistent roadmap.
 
-use crate::belief::{Belief, BeliefParams, Observation, Odometry, SensorNoise, range_bearing};
+use crate::belief::{Belief, BeliefParams, Odometry, SensorNoise, range_bearing};
 use crate::candidates::{
     Candidate, CandidateKind, CandidateParams, Frontier, generate, price, visible_landmarks,
 };
@@ -30,14 +28,13 @@ use crate::gain::{
     GainContext, GainParams, GainStage, GainTerms, LandmarkGauss, TripletMap, belief_landmarks,
 };
 use crate::geom::{Pose2, dist, wrap_angle};
-use crate::pursuit::{Clearance, PurePursuit, PursuitCommand, PursuitParams, PursuitStatus};
 use nalgebra::{Matrix2, Matrix3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::time::Instant;
 use topo_graph::prm::{Prm, PrmParams};
-use topo_graph::{DiscChecker, ObstacleSet, Point, ValidityChecker};
+use topo_graph::{DiscChecker, ObstacleSet, Point};
 
 /// Weights and switches of the decision.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -299,8 +296,8 @@ pub fn decide(
 ) -> Result<Decision, PlannerError> {
     let t0 = Instant::now();
     params.validate()?;
-    let checker = DiscChecker::new(ctx.obstacles, params.robot_radius)
-        .map_err(|e| PlannerError::Topo(e.to_string()))?;
+    let checker =
+        DiscChecker::new(ctx.obstacles, params.robot_radius).map_err(PlannerError::from)?;
     let robot = ctx.belief.pose();
     let landmarks = ctx.belief.landmarks();
     let cands = generate(
@@ -318,7 +315,7 @@ pub fn decide(
     }
     let mut cost_map = prm
         .cost_map(&checker, Point::new(robot.x, robot.y))
-        .map_err(|e| PlannerError::Topo(e.to_string()))?;
+        .map_err(PlannerError::from)?;
     let mut priced = price(&cands, &cost_map, &checker);
     // A roadmap that reaches few of the candidates (e.g. a room whose doorway lost its
     // edges when new surfaces appeared) is grown and searched again.
@@ -331,7 +328,7 @@ pub fn decide(
         }
         cost_map = prm
             .cost_map(&checker, Point::new(robot.x, robot.y))
-            .map_err(|e| PlannerError::Topo(e.to_string()))?;
+            .map_err(PlannerError::from)?;
         priced = price(&cands, &cost_map, &checker);
     }
     let cands = priced;
@@ -448,319 +445,6 @@ pub fn decide(
     })
 }
 
-/// Parameters of the embeddable planner.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
-pub struct PlannerParams {
-    /// Decision parameters.
-    pub nbv: NbvParams,
-    /// Belief parameters.
-    pub belief: BeliefParams,
-    /// Controller parameters.
-    pub pursuit: PursuitParams,
-    /// Replan at least every this many cycles while driving (0 = only on arrival).
-    pub replan_period: usize,
-    /// Minimum spacing of recorded triplet views (m).
-    pub min_view_spacing: f64,
-    /// Exploration is complete when the best candidate's information gain is below this;
-    /// the robot then stops until the map changes (new landmark, obstacles or frontiers).
-    pub min_info_gain: f64,
-}
-
-impl Default for PlannerParams {
-    fn default() -> Self {
-        PlannerParams {
-            nbv: NbvParams::default(),
-            belief: BeliefParams::default(),
-            pursuit: PursuitParams::default(),
-            replan_period: 0,
-            min_view_spacing: 0.3,
-            min_info_gain: 1e-3,
-        }
-    }
-}
-
-/// One cycle's input.
-#[derive(Debug, Clone, Default)]
-pub struct CycleInput<'a> {
-    /// Odometry since the last cycle.
-    pub odometry: Option<Odometry>,
-    /// Landmark detections of this cycle.
-    pub observations: &'a [Observation],
-    /// The host's own pose estimate and covariance, if it has one (replaces the EKF pose).
-    pub host_pose: Option<(Pose2, Matrix3<f64>)>,
-    /// Cycle time (s).
-    pub dt: f64,
-}
-
-/// One cycle's output.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct CycleOutput {
-    /// The velocity command.
-    pub command: PursuitCommand,
-    /// Whether a new decision was taken this cycle.
-    pub replanned: bool,
-    /// The current goal, if any.
-    pub goal: Option<Pose2>,
-    /// Ranked next-best viewpoints of the current decision (empty before the first).
-    pub ranked: Vec<ScoredCandidate>,
-    /// Pose estimate after this cycle.
-    pub pose: Pose2,
-    /// True once no candidate offers information (see `PlannerParams::min_info_gain`).
-    pub done: bool,
-}
-
-/// The embeddable next-best-view planner. See the module documentation.
-pub struct NbvPlanner {
-    params: PlannerParams,
-    belief: Belief,
-    map: TripletMap,
-    pursuit: PurePursuit,
-    obstacles: ObstacleSet,
-    frontiers: Vec<Frontier>,
-    bounds: [f64; 4],
-    prm: Option<Prm>,
-    decision: Option<Decision>,
-    since_plan: usize,
-    failed: Option<PlannerError>,
-    done: bool,
-}
-
-struct ObstacleClearance<'a>(&'a ObstacleSet, f64);
-
-impl Clearance for ObstacleClearance<'_> {
-    fn clearance(&self, p: [f64; 2]) -> f64 {
-        self.0.distance(Point::new(p[0], p[1])) - self.1
-    }
-}
-
-impl Clearance for DiscChecker<'_> {
-    fn clearance(&self, p: [f64; 2]) -> f64 {
-        ValidityChecker::clearance(self, Point::new(p[0], p[1]))
-    }
-}
-
-impl NbvPlanner {
-    /// A planner for a robot at `start` (covariance `start_cov`) exploring the rectangle
-    /// `bounds` = [xmin, ymin, xmax, ymax].
-    pub fn new(
-        start: Pose2,
-        start_cov: Matrix3<f64>,
-        bounds: [f64; 4],
-        params: PlannerParams,
-    ) -> Result<Self, PlannerError> {
-        params.nbv.validate().map_err(|e| within("nbv", e))?;
-        crate::error::check_range(
-            "min_view_spacing",
-            params.min_view_spacing,
-            0.0,
-            f64::INFINITY,
-        )?;
-        crate::error::check_range("min_info_gain", params.min_info_gain, 0.0, f64::INFINITY)?;
-        crate::error::check_count("replan_period", params.replan_period, 0, 1_000_000)?;
-        crate::error::check_finite("bounds", &bounds)?;
-        if bounds[0] >= bounds[2] || bounds[1] >= bounds[3] {
-            return Err(PlannerError::invalid(
-                "bounds",
-                "need xmin < xmax and ymin < ymax",
-            ));
-        }
-        let belief = Belief::new(start, start_cov, params.belief.clone())?;
-        let pursuit = PurePursuit::new(params.pursuit.clone())?;
-        let mut obstacles = ObstacleSet::new();
-        obstacles
-            .set_bounds(bounds[0], bounds[1], bounds[2], bounds[3])
-            .map_err(|e| PlannerError::Topo(e.to_string()))?;
-        Ok(NbvPlanner {
-            map: TripletMap::new(params.min_view_spacing),
-            params,
-            belief,
-            pursuit,
-            obstacles,
-            frontiers: Vec::new(),
-            bounds,
-            prm: None,
-            decision: None,
-            since_plan: 0,
-            failed: None,
-            done: false,
-        })
-    }
-
-    /// Replace the known obstacles (e.g. the host TFG's obstacles; the bounds walls are
-    /// kept). The PRM is rebuilt at the next decision.
-    pub fn set_obstacles(&mut self, mut obstacles: ObstacleSet) -> Result<(), PlannerError> {
-        let b = self.bounds;
-        obstacles
-            .set_bounds(b[0], b[1], b[2], b[3])
-            .map_err(|e| PlannerError::Topo(e.to_string()))?;
-        self.obstacles = obstacles;
-        self.prm = None;
-        self.done = false;
-        Ok(())
-    }
-
-    /// Replace the frontiers.
-    pub fn set_frontiers(&mut self, frontiers: Vec<Frontier>) -> Result<(), PlannerError> {
-        for (i, f) in frontiers.iter().enumerate() {
-            crate::error::check_finite(
-                &format!("frontiers[{i}]"),
-                &[f.position[0], f.position[1], f.size],
-            )?;
-        }
-        self.frontiers = frontiers;
-        self.done = false;
-        Ok(())
-    }
-
-    /// Set a triplet's present ISC from the host's qualitative map.
-    pub fn set_triplet_isc(&mut self, id: [u32; 3], isc: f64) -> Result<(), PlannerError> {
-        self.map.set_isc(id, isc)
-    }
-
-    /// The belief.
-    pub fn belief(&self) -> &Belief {
-        &self.belief
-    }
-
-    /// The triplet bookkeeping.
-    pub fn triplets(&self) -> &TripletMap {
-        &self.map
-    }
-
-    /// The current decision.
-    pub fn decision(&self) -> Option<&Decision> {
-        self.decision.as_ref()
-    }
-
-    /// The last planning failure (e.g. no reachable candidate), cleared by a success.
-    pub fn last_failure(&self) -> Option<&PlannerError> {
-        self.failed.as_ref()
-    }
-
-    /// Whether exploration is complete (no candidate offers information).
-    pub fn is_done(&self) -> bool {
-        self.done
-    }
-
-    /// The known obstacles.
-    pub fn obstacles(&self) -> &ObstacleSet {
-        &self.obstacles
-    }
-
-    /// Take a new decision now (building the PRM if needed) and start following its path.
-    pub fn replan(&mut self) -> Result<&Decision, PlannerError> {
-        let checker = DiscChecker::new(&self.obstacles, self.params.nbv.robot_radius)
-            .map_err(|e| PlannerError::Topo(e.to_string()))?;
-        if self.prm.is_none() {
-            let b = self.bounds;
-            let prm = Prm::build(
-                &checker,
-                Point::new(b[0], b[1]),
-                Point::new(b[2], b[3]),
-                self.params.nbv.prm.clone(),
-            )
-            .map_err(|e| PlannerError::Topo(e.to_string()))?;
-            self.prm = Some(prm);
-        }
-        let ctx = PlanContext {
-            belief: &self.belief,
-            map: &self.map,
-            obstacles: &self.obstacles,
-            frontiers: &self.frontiers,
-            bounds: self.bounds,
-        };
-        let prm = self
-            .prm
-            .as_mut()
-            .ok_or_else(|| PlannerError::Topo("no PRM".into()))?;
-        let d = decide(&ctx, prm, &self.params.nbv)?;
-        let mut path = d.path.clone();
-        if path.is_empty() {
-            path.push(d.goal.pose.xy());
-        }
-        self.pursuit.set_path(&path)?;
-        self.since_plan = 0;
-        Ok(self.decision.insert(d))
-    }
-
-    /// One cycle: fuse odometry and observations (or take the host pose), record triplet
-    /// views, replan when the goal is reached (or periodically), and return the pursuit
-    /// command with the ranked viewpoints. A planning failure does not fail the cycle: the
-    /// robot stops and [`NbvPlanner::last_failure`] says why.
-    pub fn cycle(&mut self, input: CycleInput<'_>) -> Result<CycleOutput, PlannerError> {
-        if !(input.dt.is_finite() && input.dt > 0.0) {
-            return Err(PlannerError::invalid("dt", "must be finite and > 0"));
-        }
-        if let Some(o) = input.odometry {
-            self.belief.predict(o)?;
-        }
-        if let Some((p, c)) = input.host_pose {
-            self.belief.set_host_pose(p, c)?;
-        }
-        let rep = self.belief.update(input.observations)?;
-        if !rep.initialised.is_empty() {
-            self.done = false;
-        }
-        let seen: Vec<u32> = input
-            .observations
-            .iter()
-            .map(|o| o.id)
-            .filter(|id| self.belief.landmark(*id).is_some())
-            .collect();
-        if seen.len() >= 3 {
-            self.map.record_view(self.belief.pose().xy(), &seen);
-        }
-        self.since_plan += 1;
-        let need = !self.done
-            && (self.decision.is_none()
-                || matches!(
-                    self.pursuit.status(),
-                    PursuitStatus::Arrived | PursuitStatus::Idle
-                )
-                || (self.params.replan_period > 0 && self.since_plan >= self.params.replan_period));
-        let mut replanned = false;
-        if need {
-            match self.replan() {
-                Ok(d) => {
-                    replanned = true;
-                    let info = d.goal.gain.total();
-                    self.failed = None;
-                    if info < self.params.min_info_gain {
-                        self.done = true;
-                        self.pursuit.clear();
-                    }
-                }
-                Err(PlannerError::NothingToExplore) => {
-                    self.failed = None;
-                    self.done = true;
-                    self.pursuit.clear();
-                }
-                Err(e) => {
-                    self.failed = Some(e);
-                    self.pursuit.clear();
-                }
-            }
-        }
-        let clearance = ObstacleClearance(&self.obstacles, self.params.nbv.robot_radius);
-        let command = self
-            .pursuit
-            .step(self.belief.pose(), input.dt, &clearance)?;
-        Ok(CycleOutput {
-            command,
-            replanned,
-            goal: self.decision.as_ref().map(|d| d.goal.pose),
-            ranked: self
-                .decision
-                .as_ref()
-                .map(|d| d.ranked.clone())
-                .unwrap_or_default(),
-            pose: self.belief.pose(),
-            done: self.done,
-        })
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -777,7 +461,6 @@ mod tests {
     #[test]
     fn validate_accepts_defaults_and_names_bad_fields() {
         assert!(NbvParams::default().validate().is_ok());
-        assert!(PlannerParams::default().nbv.validate().is_ok());
         // The exploration loop reports every candidate.
         let all = NbvParams {
             report_top: usize::MAX,
@@ -831,53 +514,5 @@ mod tests {
             set(&mut p);
             assert_eq!(field_of(p.validate()), want);
         }
-    }
-
-    #[test]
-    fn entry_points_refuse_bad_params() {
-        let mut params = PlannerParams::default();
-        params.nbv.path_step = 0.0;
-        let r = NbvPlanner::new(
-            Pose2::new(1.0, 1.0, 0.0),
-            Matrix3::identity() * 1e-4,
-            [0.0, 0.0, 10.0, 10.0],
-            params,
-        );
-        assert_eq!(field_of(r.map(|_| ())), "nbv.path_step");
-        for (bad, field) in [
-            (
-                PlannerParams {
-                    min_view_spacing: -0.1,
-                    ..PlannerParams::default()
-                },
-                "min_view_spacing",
-            ),
-            (
-                PlannerParams {
-                    min_info_gain: f64::NAN,
-                    ..PlannerParams::default()
-                },
-                "min_info_gain",
-            ),
-        ] {
-            let r = NbvPlanner::new(
-                Pose2::new(1.0, 1.0, 0.0),
-                Matrix3::identity() * 1e-4,
-                [0.0, 0.0, 10.0, 10.0],
-                bad,
-            );
-            assert_eq!(field_of(r.map(|_| ())), field);
-        }
-        // decide checks before doing any work.
-        let sc = crate::scenario::random_scenario(6, 1).unwrap();
-        let good = NbvParams::default();
-        let mut prm = sc.roadmap(&good).unwrap();
-        let bad = NbvParams {
-            min_reachable_fraction: f64::NAN,
-            ..good.clone()
-        };
-        let err = decide(&sc.context(), &mut prm, &bad).map(|_| ());
-        assert_eq!(field_of(err), "min_reachable_fraction");
-        assert!(decide(&sc.context(), &mut prm, &good).is_ok());
     }
 }

@@ -45,7 +45,7 @@ impl Scenario {
     /// A roadmap over the scenario's bounds for a robot disc of `params.robot_radius`,
     /// built with `params.prm`. Cost of [`Prm::build`].
     pub fn roadmap(&self, params: &NbvParams) -> Result<Prm, PlannerError> {
-        let topo = |e: topo_graph::TopoError| PlannerError::Topo(e.to_string());
+        let topo = PlannerError::from;
         let checker = DiscChecker::new(&self.obstacles, params.robot_radius).map_err(topo)?;
         let b = self.bounds;
         Prm::build(
@@ -73,12 +73,10 @@ pub fn scenario_from(
     let mut obstacles = ObstacleSet::new();
     obstacles
         .set_bounds(bounds[0], bounds[1], bounds[2], bounds[3])
-        .map_err(|e| PlannerError::Topo(e.to_string()))?;
+        .map_err(PlannerError::from)?;
     for poly in polygons {
         let pts: Vec<Point> = poly.iter().map(|p| Point::new(p[0], p[1])).collect();
-        obstacles
-            .add_polygon(&pts)
-            .map_err(|e| PlannerError::Topo(e.to_string()))?;
+        obstacles.add_polygon(&pts).map_err(PlannerError::from)?;
     }
     let params = BeliefParams::default();
     let mut belief = Belief::new(

@@ -88,3 +88,13 @@ pub enum QmapError {
     #[error("composition table: {0}")]
     Table(String),
 }
+
+impl QmapError {
+    /// Shorthand for [`QmapError::InvalidParam`].
+    pub fn param(name: impl Into<String>, reason: impl Into<String>) -> Self {
+        QmapError::InvalidParam {
+            name: name.into(),
+            reason: reason.into(),
+        }
+    }
+}

@@ -98,4 +98,5 @@ pub mod graph;
 pub mod metrics;
 pub mod perm;
 pub mod propagate;
+pub mod qualmap;
 pub mod refine;

@@ -131,7 +131,7 @@ pub fn run(args: Args) -> CliResult {
         if m == 0 {
             return Err(CliError::bad("--max-steps: must be at least 1"));
         }
-        params.max_steps = m;
+        params.core.max_steps = Some(m);
     }
     prepare_out_dir(&args.out)?;
     let seeds: Vec<u64> = (0..args.seeds).collect();

@@ -205,9 +205,9 @@ pub fn run(args: Args) -> CliResult {
         if m == 0 {
             return Err(CliError::bad("--max-steps: must be at least 1"));
         }
-        params.max_steps = m;
+        params.core.max_steps = Some(m);
     }
-    params.use_tfg = match args.map.as_str() {
+    params.core.use_tfg = match args.map.as_str() {
         "surfaces" => false,
         "tfg" => true,
         m => {
@@ -219,7 +219,7 @@ pub fn run(args: Args) -> CliResult {
     prepare_out_dir(&args.out)?;
 
     let bar = if std::io::stderr().is_terminal() {
-        indicatif::ProgressBar::new(params.max_steps as u64)
+        indicatif::ProgressBar::new(params.core.budget(world.bounds).0 as u64)
     } else {
         indicatif::ProgressBar::hidden()
     };

@@ -143,6 +143,12 @@ fn point_segment_distance(p: V2, a: V2, b: V2) -> f64 {
     (p - closest_on_segment(p, a, b)).length()
 }
 
+/// Euclidean distance from `p` to the closed segment `a b` (exact clamped projection;
+/// a degenerate segment is its point). `O(1)`.
+pub fn segment_point_distance(p: Point, a: Point, b: Point) -> f64 {
+    point_segment_distance(v2(&p), v2(&a), v2(&b))
+}
+
 /// Orientation sign of `c` relative to `a→b`: +1 left, −1 right, 0 collinear.
 fn orient(a: V2, b: V2, c: V2) -> i8 {
     let v = cross(b - a, c - a);

@@ -52,9 +52,13 @@
 //! ```
 
 pub mod collision;
+pub mod coverage;
+pub mod cspace;
 pub mod error;
 pub mod path;
 pub mod prm;
+pub mod scan;
+pub mod surfaces;
 pub mod tfg;
 pub mod visibility;
 

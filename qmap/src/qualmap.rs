@@ -1,12 +1,12 @@
 //! The explorer's qualitative map: one incremental single-triplet estimator per canonical
 //! triplet fed with keyframe views as they arrive, and composition to the triplets never
-//! seen together, on a `qmap::graph::TripletGraph`.
+//! seen together, on a `crate::graph::TripletGraph`.
 //!
 //! **Views.** A keyframe is the robot's pose estimate (with its covariance) and the
 //! azimuths (and, from a depth camera, ranges) of every landmark the camera saw there. A canonical triplet `[a, b, c]` (`a < b < c`, AB:C) pools the
 //! keyframes that see all three, keeping one only if its pose is at least `min_baseline`
 //! from every pooled pose (a covering of the places it was seen from, at most
-//! `qmap::estimate::MAX_VIEWS`). The estimate uses up to `max_views` of them chosen by
+//! `crate::estimate::MAX_VIEWS`). The estimate uses up to `max_views` of them chosen by
 //! farthest-point sampling (the first pooled view, then repeatedly the one farthest from
 //! those chosen), in the order they were taken: spread-out views triangulate C far better
 //! than the first few along the path. The heading of each chosen view is the direction
@@ -18,8 +18,8 @@
 //! estimates count as measurements with their filter covariance (plus the floors
 //! `pose_floor_m`, `pose_floor_deg`), and with `ranges` (the default, where every chosen
 //! view has them) so do the depth camera's ranges to A, B and C:
-//! `qmap::refine::refine_triplet_posed` solves for the poses and the three landmarks and
-//! samples the joint Laplace posterior. With `pose_priors` off, `qmap::refine::refine_triplet`
+//! `crate::refine::refine_triplet_posed` solves for the poses and the three landmarks and
+//! samples the joint Laplace posterior. With `pose_priors` off, `crate::refine::refine_triplet`
 //! uses the bearings and headings only (the seed's camera-only model; the pose estimates
 //! just start the solver). `bench explore`, nbv, 3 seeds, observed accuracy (arena /
 //! office / field): bearings and headings only 0.942 / 0.681 / 0.843; with pose priors
@@ -29,7 +29,7 @@
 //! still get [5, 9, 10] (C 2% of |AB| inside B's circle) right only 64% of the time.
 //! Where the refinement refuses (rays too parallel to start, views that do not determine
 //! C, contradictory views) the triplet keeps its previous estimate, if any, and waits for
-//! better views; with `chain_fallback` the chain estimator `method` of `qmap::estimate`
+//! better views; with `chain_fallback` the chain estimator `method` of `crate::estimate`
 //! answers instead (off by default: on such view sets it is confidently wrong — `bench
 //! explore`, nbv, 3 seeds, before the pose priors: office observed accuracy 0.55 with it,
 //! 0.72 without; arena 0.949 / 0.950; field 0.885 / 0.866). With `refine` off the chain
@@ -40,21 +40,40 @@
 //! **Composition.** Every landmark seen gets its canonical triplet nodes in the graph;
 //! observed triplets carry their estimate; the graph's automatic composition factors
 //! (AB:C, BC:D → AB:D) join them, and the greedy single pass (or another
-//! `qmap::graph::Method`) gives a marginal for every node: nodes not reached by any factor
+//! `crate::graph::Method`) gives a marginal for every node: nodes not reached by any factor
 //! chain from an observed one stay unknown (no estimate).
 
 use std::collections::{BTreeMap, BTreeSet};
 
-use qmap::dist::Dist;
-use qmap::estimate::{EstimatorParams, Method as EstMethod, Noise, View, estimate};
-use qmap::graph::{GraphParams, Method as PropMethod, TripletGraph, TripletId};
-use qmap::refine::{PosePrior, RefineParams, refine_triplet, refine_triplet_posed};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::error::EvalError;
-use crate::record::{Estimate, Source};
-use crate::sim::wrap_angle;
+use crate::dist::Dist;
+use crate::error::QmapError;
+use crate::estimate::{EstimatorParams, Method as EstMethod, Noise, View, estimate, wrap_angle};
+use crate::graph::{GraphParams, Method as PropMethod, TripletGraph, TripletId};
+use crate::refine::{PosePrior, RefineParams, refine_triplet, refine_triplet_posed};
+
+/// Where a triplet's estimate came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Source {
+    /// Estimated from the robot's own views of the three landmarks.
+    Observed,
+    /// Predicted by composition from other triplets.
+    Composed,
+}
+
+/// One entry of the qualitative map as reported (e.g. in a run record).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Estimate {
+    /// Triplet `[a, b, c]` (AB:C).
+    pub id: [u32; 3],
+    /// Distribution over the 20 states (index 0 = state 1).
+    pub p: Vec<f64>,
+    /// Observed or composed.
+    pub source: Source,
+}
 
 /// Parameters of the qualitative map.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -63,7 +82,7 @@ pub struct QualMapParams {
     /// Single-triplet chain method used live when `refine` is off (or refuses, with
     /// `chain_fallback`).
     pub method: EstMethod,
-    /// Solve each triplet jointly with `qmap::refine` (Laplace posterior).
+    /// Solve each triplet jointly with `crate::refine` (Laplace posterior).
     pub refine: bool,
     /// Parameters of the joint refinement.
     pub refine_params: RefineParams,
@@ -84,7 +103,7 @@ pub struct QualMapParams {
     /// determine C; fewer leave a one-parameter family).
     pub min_views: usize,
     /// With `refine`: use the keyframe pose estimates as measurements (priors with their
-    /// covariance, `qmap::refine::refine_triplet_posed`) instead of only to start the
+    /// covariance, `crate::refine::refine_triplet_posed`) instead of only to start the
     /// solver. A navigation stack knows its camera's metric motion, not just the heading
     /// of each move as a monocular camera would.
     pub pose_priors: bool,
@@ -135,15 +154,15 @@ impl Default for QualMapParams {
 
 impl QualMapParams {
     /// Check every field; returns the chain estimator's parameters these imply.
-    pub fn validate(&self) -> Result<EstimatorParams, EvalError> {
-        if self.max_views < 1 || self.max_views > qmap::estimate::MAX_VIEWS {
-            return Err(EvalError::param("qualmap.max_views", "must be in 1..=64"));
+    pub fn validate(&self) -> Result<EstimatorParams, QmapError> {
+        if self.max_views < 1 || self.max_views > crate::estimate::MAX_VIEWS {
+            return Err(QmapError::param("qualmap.max_views", "must be in 1..=64"));
         }
         if self.min_views < 1 {
-            return Err(EvalError::param("qualmap.min_views", "must be at least 1"));
+            return Err(QmapError::param("qualmap.min_views", "must be at least 1"));
         }
         if !(self.min_baseline.is_finite() && self.min_baseline >= 0.0) {
-            return Err(EvalError::param(
+            return Err(QmapError::param(
                 "qualmap.min_baseline",
                 "must be non-negative and finite",
             ));
@@ -155,11 +174,11 @@ impl QualMapParams {
             ("qualmap.pose_floor_deg", self.pose_floor_deg),
         ] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(EvalError::param(f, "must be non-negative and finite"));
+                return Err(QmapError::param(f, "must be non-negative and finite"));
             }
         }
         if !(self.range_noise_m.is_finite() && self.range_noise_m > 0.0) {
-            return Err(EvalError::param(
+            return Err(QmapError::param(
                 "qualmap.range_noise_m",
                 "must be a finite number > 0",
             ));
@@ -168,10 +187,10 @@ impl QualMapParams {
         est_params.fast.sigma_scale = self.fast_sigma_scale;
         est_params
             .validate()
-            .map_err(|e| EvalError::param("qualmap.fast_sigma_scale", e.to_string()))?;
+            .map_err(|e| QmapError::param("qualmap.fast_sigma_scale", e.to_string()))?;
         self.refine_params
             .validate()
-            .map_err(|e| EvalError::param("qualmap.refine_params", e.to_string()))?;
+            .map_err(|e| QmapError::param("qualmap.refine_params", e.to_string()))?;
         Ok(est_params)
     }
 }
@@ -285,7 +304,7 @@ pub struct QualMap {
 
 impl QualMap {
     /// An empty map. `seed` seeds the estimators (each triplet derives its own).
-    pub fn new(params: QualMapParams, seed: u64) -> Result<QualMap, EvalError> {
+    pub fn new(params: QualMapParams, seed: u64) -> Result<QualMap, QmapError> {
         let est_params = params.validate()?;
         Ok(QualMap {
             params,
@@ -318,7 +337,7 @@ impl QualMap {
         &mut self,
         pose: [f64; 3],
         azimuths: &BTreeMap<u32, f64>,
-    ) -> Result<Vec<TripletId>, EvalError> {
+    ) -> Result<Vec<TripletId>, QmapError> {
         self.add_keyframe_with_covariance(pose, [[0.0; 3]; 3], azimuths, &BTreeMap::new())
     }
 
@@ -333,15 +352,15 @@ impl QualMap {
         cov: [[f64; 3]; 3],
         azimuths: &BTreeMap<u32, f64>,
         ranges: &BTreeMap<u32, f64>,
-    ) -> Result<Vec<TripletId>, EvalError> {
+    ) -> Result<Vec<TripletId>, QmapError> {
         if !cov.iter().flatten().all(|v| v.is_finite()) {
-            return Err(EvalError::param(
+            return Err(QmapError::param(
                 "keyframe covariance",
                 "must be finite numbers",
             ));
         }
         if let Some((id, r)) = ranges.iter().find(|(_, r)| !(r.is_finite() && **r >= 0.0)) {
-            return Err(EvalError::param(
+            return Err(QmapError::param(
                 format!("keyframe range of landmark {id}"),
                 format!("must be a finite number >= 0 (got {r})"),
             ));
@@ -350,7 +369,6 @@ impl QualMap {
         cov[0][0] += self.params.pose_floor_m.powi(2);
         cov[1][1] += self.params.pose_floor_m.powi(2);
         cov[2][2] += self.params.pose_floor_deg.to_radians().powi(2);
-        let up = |e: qmap::error::QmapError| EvalError::Upstream(e.to_string());
         self.keyframes
             .push((pose, azimuths.keys().copied().collect()));
         for &id in azimuths.keys() {
@@ -364,7 +382,7 @@ impl QualMap {
                             let mut t = [known[i], known[j], id];
                             t.sort_unstable();
                             if t[0] != t[1] && t[1] != t[2] && !self.graph.contains(t) {
-                                self.graph.add_node(t).map_err(up)?;
+                                self.graph.add_node(t)?;
                             }
                         }
                     }
@@ -386,7 +404,7 @@ impl QualMap {
                         seed: base.wrapping_mul(0x9E37_79B9_7F4A_7C15)
                             ^ ((t[0] as u64) << 42 | (t[1] as u64) << 21 | t[2] as u64),
                     });
-                    if track.pool.len() >= qmap::estimate::MAX_VIEWS {
+                    if track.pool.len() >= crate::estimate::MAX_VIEWS {
                         continue;
                     }
                     let far = track.pool.iter().all(|p| {
@@ -477,16 +495,15 @@ impl QualMap {
 
     /// Recompute the composed estimates of the unobserved triplets with `method`.
     /// `O(propagation)`.
-    pub fn propagate(&mut self, method: &PropMethod) -> Result<(), EvalError> {
+    pub fn propagate(&mut self, method: &PropMethod) -> Result<(), QmapError> {
         self.composed.clear();
         if !self.params.compose || self.observed.is_empty() {
             return Ok(());
         }
-        let up = |e: qmap::error::QmapError| EvalError::Upstream(e.to_string());
         for (id, d) in &self.observed {
-            self.graph.observe(*id, Some(d.clone())).map_err(up)?;
+            self.graph.observe(*id, Some(d.clone()))?;
         }
-        let m = self.graph.propagate(method).map_err(up)?;
+        let m = self.graph.propagate(method)?;
         for (v, id) in m.ids.iter().enumerate() {
             if !m.observed[v] && m.reached[v] && !self.observed.contains_key(id) {
                 self.composed.insert(*id, m.dists[v].clone());
@@ -601,7 +618,7 @@ mod tests {
     #[test]
     fn a_loop_of_keyframes_finds_the_true_state_deterministically() {
         let lms = [(1, [0.0, 0.0]), (2, [0.0, 2.0]), (3, [-1.2, 2.9])];
-        let truth = qmap::edc::classify(lms[0].1, lms[1].1, lms[2].1).unwrap();
+        let truth = crate::edc::classify(lms[0].1, lms[1].1, lms[2].1).unwrap();
         let run = || {
             let mut m = QualMap::new(QualMapParams::default(), 5).unwrap();
             for k in 0..16 {
@@ -658,7 +675,7 @@ mod tests {
             b[1] + 3.88 * (-20f64).to_radians().sin(),
         ];
         let lms = [(1, [0.0, 0.0]), (2, b), (3, c)];
-        let truth = qmap::edc::classify(lms[0].1, lms[1].1, lms[2].1).unwrap();
+        let truth = crate::edc::classify(lms[0].1, lms[1].1, lms[2].1).unwrap();
         assert_eq!(truth.number(), 9);
         let run = |params: QualMapParams| {
             let mut rng = ChaCha8Rng::seed_from_u64(3);

@@ -10,11 +10,19 @@
 //! `O(N)` per scan for `N` beams plus `O(S log n)` look-ups for `S` new segments.
 
 use serde::{Deserialize, Serialize};
-use topo_graph::collision::{ObstacleSet, Point};
 
-use crate::error::EvalError;
-use crate::record::TfgEdge;
-use crate::sim::RangeScan;
+use crate::collision::{ObstacleSet, Point, segment_point_distance};
+use crate::error::TopoError;
+use crate::scan::RangeScan;
+
+/// One known obstacle surface (a segment), as recorded and drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SurfaceEdge {
+    /// One end `[x, y]`.
+    pub a: [f64; 2],
+    /// Other end `[x, y]`.
+    pub b: [f64; 2],
+}
 
 /// Parameters of the surface extraction.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -57,7 +65,7 @@ fn dp(points: &[Point], tol: f64, out: &mut Vec<(Point, Point)>) {
     let (a, b) = (points[0], points[n - 1]);
     let mut worst = (0usize, 0.0f64);
     for (i, p) in points.iter().enumerate().take(n - 1).skip(1) {
-        let d = crate::geom::point_segment_distance(p, &a, &b);
+        let d = segment_point_distance(*p, a, b);
         if d > worst.1 {
             worst = (i, d);
         }
@@ -86,7 +94,7 @@ impl SurfaceMap {
         &mut self,
         pose: [f64; 3],
         scan: &RangeScan,
-    ) -> Result<Vec<(Point, Point)>, EvalError> {
+    ) -> Result<Vec<(Point, Point)>, TopoError> {
         let mut runs: Vec<Vec<Point>> = Vec::new();
         let mut cur: Vec<Point> = Vec::new();
         for (a, r) in scan.angles.iter().zip(&scan.ranges) {
@@ -146,9 +154,7 @@ impl SurfaceMap {
                     continue;
                 }
             }
-            self.set
-                .add_segment(a, b)
-                .map_err(|e| EvalError::Upstream(e.to_string()))?;
+            self.set.add_segment(a, b)?;
             self.segments.push((a, b));
             boxes.push((
                 Point::new(a.x.min(b.x), a.y.min(b.y)),
@@ -170,10 +176,10 @@ impl SurfaceMap {
     }
 
     /// The segments as record edges.
-    pub fn edges(&self) -> Vec<TfgEdge> {
+    pub fn edges(&self) -> Vec<SurfaceEdge> {
         self.segments
             .iter()
-            .map(|(a, b)| TfgEdge {
+            .map(|(a, b)| SurfaceEdge {
                 a: [a.x, a.y],
                 b: [b.x, b.y],
             })
@@ -195,11 +201,10 @@ impl SurfaceMap {
 
     /// The surfaces plus landmark cylinders (`(centre, radius)`) as one obstacle set.
     /// `O(n log n)`.
-    pub fn obstacle_set(&self, cylinders: &[([f64; 2], f64)]) -> Result<ObstacleSet, EvalError> {
+    pub fn obstacle_set(&self, cylinders: &[([f64; 2], f64)]) -> Result<ObstacleSet, TopoError> {
         let mut set = self.set.clone();
         for (c, r) in cylinders {
-            set.add_circle(Point::new(c[0], c[1]), *r)
-                .map_err(|e| EvalError::Upstream(e.to_string()))?;
+            set.add_circle(Point::new(c[0], c[1]), *r)?;
         }
         Ok(set)
     }
@@ -213,7 +218,7 @@ pub enum KnownMap {
     /// Scan segments kept when new ([`SurfaceMap`]).
     Surfaces(SurfaceMap),
     /// The topological feature graph, with its planning geometry cached after changes.
-    Tfg(Box<topo_graph::tfg::Tfg>, ObstacleSet),
+    Tfg(Box<crate::tfg::Tfg>, ObstacleSet),
 }
 
 impl KnownMap {
@@ -222,23 +227,19 @@ impl KnownMap {
         &mut self,
         pose: [f64; 3],
         scan: &RangeScan,
-    ) -> Result<Vec<(Point, Point)>, EvalError> {
+    ) -> Result<Vec<(Point, Point)>, TopoError> {
         match self {
             KnownMap::Surfaces(m) => m.integrate(pose, scan),
             KnownMap::Tfg(t, cache) => {
-                let u = t
-                    .integrate_scan(
-                        Point::new(pose[0], pose[1]),
-                        pose[2],
-                        &scan.angles,
-                        &scan.ranges,
-                        scan.max_range,
-                    )
-                    .map_err(|e| EvalError::Upstream(e.to_string()))?;
+                let u = t.integrate_scan(
+                    Point::new(pose[0], pose[1]),
+                    pose[2],
+                    &scan.angles,
+                    &scan.ranges,
+                    scan.max_range,
+                )?;
                 if !u.changed.is_empty() {
-                    *cache = t
-                        .to_obstacles()
-                        .map_err(|e| EvalError::Upstream(e.to_string()))?;
+                    *cache = t.to_obstacles()?;
                 }
                 Ok(u.changed)
             }
@@ -254,27 +255,26 @@ impl KnownMap {
     }
 
     /// Known surfaces plus landmark cylinders as one obstacle set.
-    pub fn obstacle_set(&self, cylinders: &[([f64; 2], f64)]) -> Result<ObstacleSet, EvalError> {
+    pub fn obstacle_set(&self, cylinders: &[([f64; 2], f64)]) -> Result<ObstacleSet, TopoError> {
         let mut set = match self {
             KnownMap::Surfaces(m) => return m.obstacle_set(cylinders),
             KnownMap::Tfg(_, cache) => cache.clone(),
         };
         for (c, r) in cylinders {
-            set.add_circle(Point::new(c[0], c[1]), *r)
-                .map_err(|e| EvalError::Upstream(e.to_string()))?;
+            set.add_circle(Point::new(c[0], c[1]), *r)?;
         }
         Ok(set)
     }
 
     /// Surfaces as record edges.
-    pub fn edges(&self) -> Vec<TfgEdge> {
+    pub fn edges(&self) -> Vec<SurfaceEdge> {
         match self {
             KnownMap::Surfaces(m) => m.edges(),
             KnownMap::Tfg(t, _) => {
                 let g = t.graph();
                 g.edges
                     .iter()
-                    .map(|e| TfgEdge {
+                    .map(|e| SurfaceEdge {
                         a: [g.vertices[e.a].position.x, g.vertices[e.a].position.y],
                         b: [g.vertices[e.b].position.x, g.vertices[e.b].position.y],
                     })

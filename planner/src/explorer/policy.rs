@@ -1,0 +1,467 @@
+//! Exploration policies: what the core asks at every decision, and the three it ships.
+//!
+//! A [`Policy`] sees a [`DecisionContext`] (the robot's own estimates only: belief,
+//! qualitative map, coverage grid, known obstacles, roadmap and clearance-grid
+//! reachability, goal memory) and returns a [`Outcome`]: a goal with its path, or a
+//! typed [`StopReason`]. Hosts may implement their own policy; the core treats every
+//! policy alike (budgets, recovery, goal memory, driving).
+//!
+//! - [`FrontierPolicy`] (explore_lite style): the nearest reachable frontier.
+//! - [`NbvPolicy`]: the planner's next-best view by expected ISC gain
+//!   ([`crate::nbv::decide`]); when no candidate carries gain above its threshold it
+//!   explores the nearest reachable frontier, so it never stops while a reachable
+//!   frontier remains.
+//! - [`RandomPolicy`]: a random reachable free cell.
+//!
+//! **Frontier goals** ([`DecisionContext::frontier_goals`]). Every frontier cluster of the
+//! coverage grid (free cells next to unknown ones, at least `frontier_min_cells`) offers
+//! up to 32 of its cells; each is moved to the nearest cell within `frontier_search` that
+//! the clearance grid reaches with the planning disc (so detection and reachability agree
+//! with the robot's real clearance); the cheapest such cell by grid path cost is the
+//! cluster's goal. Cells near a failed goal are blacklisted. `O(F · 32 · (s/cell)²)`.
+
+use rand::RngExt;
+use rand::rngs::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use topo_graph::coverage::CoverageGrid;
+use topo_graph::cspace::Reach;
+use topo_graph::prm::{Prm, smooth_path};
+use topo_graph::{DiscChecker, ObstacleSet, Point, ValidityChecker};
+
+use crate::belief::Belief;
+use crate::candidates::Frontier as PlannerFrontier;
+use crate::error::PlannerError;
+use crate::gain::TripletMap;
+use crate::geom::Pose2;
+use crate::nbv::{NbvParams, PlanContext, decide};
+use qmap::qualmap::QualMap;
+
+use super::{ExplorerParams, GoalMemory, RobotModel, SensorModel, StopReason};
+
+/// Why a goal was chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+#[non_exhaustive]
+pub enum GoalKind {
+    /// A viewpoint scored by expected information gain.
+    Viewpoint,
+    /// A frontier of the coverage grid.
+    Frontier,
+    /// A random reachable cell.
+    Random,
+}
+
+/// A goal and the path to it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Plan {
+    /// Goal position.
+    pub goal: [f64; 2],
+    /// Path from the robot to the goal (first point = robot position estimate).
+    pub path: Vec<[f64; 2]>,
+    /// The policy's score of the goal (policy-specific units).
+    pub score: f64,
+    /// Why it was chosen.
+    pub kind: GoalKind,
+}
+
+/// What a policy answers.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    /// Go there.
+    Goal(Plan),
+    /// Stop, for this reason.
+    Stop(StopReason),
+}
+
+/// A reachable frontier goal (see the module documentation).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrontierGoal {
+    /// The goal cell's centre.
+    pub goal: [f64; 2],
+    /// Grid path cost from the robot (m).
+    pub cost: f64,
+    /// Cluster size (cells).
+    pub cells: usize,
+}
+
+/// The frontier goals of one decision.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FrontierGoals {
+    /// Reachable, not blacklisted, cheapest first.
+    pub goals: Vec<FrontierGoal>,
+    /// Clusters that are reachable only at blacklisted (failed) places.
+    pub blacklisted: usize,
+}
+
+/// What a policy sees at a decision: only the robot's own estimates.
+pub struct DecisionContext<'a> {
+    /// Pose estimate.
+    pub pose: Pose2,
+    /// The EKF belief.
+    pub belief: &'a Belief,
+    /// The qualitative map (propagated for this decision).
+    pub qualmap: &'a QualMap,
+    /// Coverage grid of the scans.
+    pub coverage: &'a CoverageGrid,
+    /// Known obstacles (surfaces and estimated landmark cylinders).
+    pub obstacles: &'a ObstacleSet,
+    /// Validity checker of the planning disc among `obstacles`.
+    pub checker: &'a DiscChecker<'a>,
+    /// The persistent roadmap.
+    pub prm: &'a mut Prm,
+    /// Clearance-grid costs from the robot with the planning disc.
+    pub reach: &'a Reach,
+    /// Failed and reached goals.
+    pub memory: &'a GoalMemory,
+    /// The robot.
+    pub robot: RobotModel,
+    /// The sensor.
+    pub sensor: SensorModel,
+    /// The map frame's extent `[xmin, ymin, xmax, ymax]`.
+    pub bounds: [f64; 4],
+    /// The policy's random stream.
+    pub rng: &'a mut ChaCha8Rng,
+    /// The core's parameters.
+    pub params: &'a ExplorerParams,
+}
+
+fn pt(p: [f64; 2]) -> Point {
+    Point::new(p[0], p[1])
+}
+
+impl DecisionContext<'_> {
+    /// Whether `g` lies near a failed goal.
+    pub fn near_failed(&self, g: [f64; 2]) -> bool {
+        self.memory.is_failed(g, self.params.failed_goal_radius)
+    }
+
+    /// A path from the robot to `goal`: the roadmap's when it reaches the goal, else the
+    /// clearance grid's (shortened with the exact motion checker of a disc half a grid
+    /// cell smaller, which the grid path keeps by construction). `None` when neither
+    /// reaches it. `O(roadmap query + path)`.
+    pub fn path_to(&mut self, goal: [f64; 2]) -> Option<Vec<[f64; 2]>> {
+        let start = pt(self.pose.xy());
+        if let Ok(map) = self.prm.cost_map(self.checker, start)
+            && let Some(p) = map.path_to(self.checker, pt(goal))
+        {
+            return Some(p.points.iter().map(|q| [q.x, q.y]).collect());
+        }
+        let raw = self.reach.path_to(pt(goal))?;
+        let slack = (self.checker.radius() - 0.5 * self.params.reach_cell).max(0.0);
+        let smooth = DiscChecker::new(self.obstacles, slack).ok().map(|c| {
+            if raw.windows(2).all(|w| c.motion_valid(w[0], w[1])) {
+                smooth_path(raw.clone(), &c, self.prm.params())
+            } else {
+                raw.clone()
+            }
+        });
+        Some(smooth.unwrap_or(raw).iter().map(|q| [q.x, q.y]).collect())
+    }
+
+    /// The reachable frontier goals (see the module documentation).
+    pub fn frontier_goals(&self) -> FrontierGoals {
+        let start = self.pose.xy();
+        let mut out = FrontierGoals::default();
+        for f in self
+            .coverage
+            .frontiers(self.params.frontier_min_cells.max(1))
+        {
+            let stride = f.cells.len().div_ceil(32).max(1);
+            let mut best: Option<FrontierGoal> = None;
+            let mut blocked = false;
+            for c in f.cells.iter().step_by(stride) {
+                let Some((g, cost)) = self
+                    .reach
+                    .nearest_reachable(pt(*c), self.params.frontier_search)
+                else {
+                    continue;
+                };
+                let g = [g.x, g.y];
+                if (g[0] - start[0]).hypot(g[1] - start[1]) < 0.5 {
+                    continue;
+                }
+                if self.near_failed(g) {
+                    blocked = true;
+                    continue;
+                }
+                if best.is_none_or(|b| cost < b.cost) {
+                    best = Some(FrontierGoal {
+                        goal: g,
+                        cost,
+                        cells: f.cells.len(),
+                    });
+                }
+            }
+            match best {
+                Some(b) => out.goals.push(b),
+                None if blocked => out.blacklisted += 1,
+                None => {}
+            }
+        }
+        out.goals.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        out
+    }
+
+    /// The nearest reachable frontier as a plan, or why there is none: no reachable
+    /// frontier at all ([`StopReason::Complete`]) or only blacklisted ones
+    /// ([`StopReason::FrontiersBlacklisted`]).
+    pub fn nearest_frontier(&mut self) -> Outcome {
+        let fg = self.frontier_goals();
+        for f in &fg.goals {
+            if let Some(path) = self.path_to(f.goal) {
+                return Outcome::Goal(Plan {
+                    goal: f.goal,
+                    path,
+                    score: -f.cost,
+                    kind: GoalKind::Frontier,
+                });
+            }
+        }
+        if fg.blacklisted > 0 {
+            Outcome::Stop(StopReason::FrontiersBlacklisted {
+                frontiers: fg.blacklisted,
+            })
+        } else {
+            Outcome::Stop(StopReason::Complete)
+        }
+    }
+}
+
+/// An exploration policy: picks the next goal, or says why to stop.
+pub trait Policy: Send {
+    /// Name used in records.
+    fn name(&self) -> &str;
+    /// Choose the next goal and its path, or a stop reason.
+    ///
+    /// # Errors
+    /// A [`PlannerError`] for a fault (not for "nothing to do", which is a stop reason).
+    fn decide(&mut self, ctx: &mut DecisionContext<'_>) -> Result<Outcome, PlannerError>;
+}
+
+/// Which built-in policy drives the exploration.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PolicyKind {
+    /// Next-best view by expected ISC gain (the planner).
+    Nbv,
+    /// Nearest frontier of the coverage grid (explore_lite style).
+    Frontier,
+    /// A random reachable viewpoint.
+    Random,
+}
+
+impl PolicyKind {
+    /// All policies.
+    pub const ALL: [PolicyKind; 3] = [PolicyKind::Nbv, PolicyKind::Frontier, PolicyKind::Random];
+
+    /// Lower-case name.
+    pub fn name(self) -> &'static str {
+        match self {
+            PolicyKind::Nbv => "nbv",
+            PolicyKind::Frontier => "frontier",
+            PolicyKind::Random => "random",
+        }
+    }
+
+    /// The policy with the core's parameters.
+    pub fn build(self, params: &ExplorerParams) -> Box<dyn Policy> {
+        match self {
+            PolicyKind::Frontier => Box::new(FrontierPolicy),
+            PolicyKind::Random => Box::new(RandomPolicy {
+                samples: params.random_samples,
+            }),
+            PolicyKind::Nbv => Box::new(NbvPolicy::new(params)),
+        }
+    }
+}
+
+impl std::str::FromStr for PolicyKind {
+    type Err = PlannerError;
+    fn from_str(s: &str) -> Result<Self, PlannerError> {
+        match s {
+            "nbv" => Ok(PolicyKind::Nbv),
+            "frontier" => Ok(PolicyKind::Frontier),
+            "random" => Ok(PolicyKind::Random),
+            _ => Err(PlannerError::invalid(
+                "policy",
+                format!("`{s}` is not one of nbv, frontier, random"),
+            )),
+        }
+    }
+}
+
+/// Nearest reachable frontier (explore_lite style); see the module documentation.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FrontierPolicy;
+
+impl Policy for FrontierPolicy {
+    fn name(&self) -> &str {
+        "frontier"
+    }
+
+    fn decide(&mut self, ctx: &mut DecisionContext<'_>) -> Result<Outcome, PlannerError> {
+        Ok(ctx.nearest_frontier())
+    }
+}
+
+/// A random reachable viewpoint: free cells of the coverage grid drawn uniformly, the
+/// first that the clearance grid reaches (at least 1 m away, not near a failed goal)
+/// becomes the goal; with none found, the nearest frontier.
+#[derive(Debug, Clone, Default)]
+pub struct RandomPolicy {
+    /// Samples tried per decision.
+    pub samples: usize,
+}
+
+impl Policy for RandomPolicy {
+    fn name(&self) -> &str {
+        "random"
+    }
+
+    fn decide(&mut self, ctx: &mut DecisionContext<'_>) -> Result<Outcome, PlannerError> {
+        let start = ctx.pose.xy();
+        let free = ctx.coverage.free_cells();
+        if !free.is_empty() {
+            for _ in 0..self.samples.max(1) {
+                let c = free[ctx.rng.random_range(0..free.len())];
+                if (c[0] - start[0]).hypot(c[1] - start[1]) < 1.0
+                    || ctx.near_failed(c)
+                    || !ctx.reach.reachable(pt(c))
+                    || !ctx.checker.is_valid(pt(c))
+                {
+                    continue;
+                }
+                if let Some(path) = ctx.path_to(c) {
+                    let len = path
+                        .windows(2)
+                        .map(|w| crate::geom::dist(w[0], w[1]))
+                        .sum::<f64>();
+                    return Ok(Outcome::Goal(Plan {
+                        goal: c,
+                        score: -len,
+                        path,
+                        kind: GoalKind::Random,
+                    }));
+                }
+            }
+        }
+        Ok(ctx.nearest_frontier())
+    }
+}
+
+/// Next-best view by expected ISC gain ([`crate::nbv::decide`]), with the nearest
+/// reachable frontier when no viewpoint carries gain above `min_gain`.
+///
+/// Each decision it brings the planner's triplet bookkeeping up to date — the view
+/// positions of every keyframe since the last decision (`TripletMap::record_view`) and the
+/// present ISC of every triplet of the qualitative map — hands it the known obstacles,
+/// the frontier clusters (centre = the cluster's free cell nearest its centroid that the
+/// disc can occupy, size = cells × cell size) and the shared roadmap, and takes the
+/// best-ranked candidate with enough gain that is not near a failed goal.
+#[derive(Debug, Clone)]
+pub struct NbvPolicy {
+    /// Planner parameters (the robot radius is set per decision from the checker).
+    pub params: NbvParams,
+    /// Viewpoints with less total expected gain are not goals.
+    pub min_gain: f64,
+    map: TripletMap,
+    keyframes_seen: usize,
+}
+
+impl NbvPolicy {
+    /// A policy with the core's parameters.
+    pub fn new(params: &ExplorerParams) -> NbvPolicy {
+        NbvPolicy {
+            params: params.nbv.clone(),
+            min_gain: params.nbv_min_gain,
+            map: TripletMap::new(params.qualmap.min_baseline),
+            keyframes_seen: 0,
+        }
+    }
+
+    fn viewpoint(&mut self, ctx: &mut DecisionContext<'_>) -> Result<Option<Plan>, PlannerError> {
+        let keys = ctx.qualmap.keyframes();
+        for (pose, seen) in &keys[self.keyframes_seen.min(keys.len())..] {
+            self.map.record_view([pose[0], pose[1]], seen);
+        }
+        self.keyframes_seen = keys.len();
+        for (id, d) in ctx.qualmap.observed() {
+            self.map.set_isc(*id, d.isc())?;
+        }
+        for (id, d) in ctx.qualmap.composed() {
+            self.map.set_isc(*id, d.isc())?;
+        }
+        let cell = ctx.params.coverage_cell;
+        let frontiers: Vec<PlannerFrontier> = ctx
+            .coverage
+            .frontiers(ctx.params.frontier_min_cells.max(1))
+            .into_iter()
+            .filter_map(|f| {
+                let mut cells = f.cells.clone();
+                cells.sort_by(|a, b| {
+                    let da = (a[0] - f.centroid[0]).powi(2) + (a[1] - f.centroid[1]).powi(2);
+                    let db = (b[0] - f.centroid[0]).powi(2) + (b[1] - f.centroid[1]).powi(2);
+                    da.total_cmp(&db)
+                });
+                cells
+                    .into_iter()
+                    .find(|c| !ctx.near_failed(*c) && ctx.checker.is_valid(pt(*c)))
+                    .map(|c| PlannerFrontier {
+                        position: c,
+                        size: f.cells.len() as f64 * cell,
+                    })
+            })
+            .collect();
+        let mut params = self.params.clone();
+        params.robot_radius = ctx.checker.radius();
+        // Every scored candidate: when the best-scoring ones (often close by) carry no
+        // gain, the pick below falls through to the best-scoring one that does.
+        params.report_top = usize::MAX;
+        let pc = PlanContext {
+            belief: ctx.belief,
+            map: &self.map,
+            obstacles: ctx.obstacles,
+            frontiers: &frontiers,
+            bounds: ctx.bounds,
+        };
+        let d = match decide(&pc, ctx.prm, &params) {
+            Ok(d) => d,
+            Err(PlannerError::NothingToExplore) | Err(PlannerError::NoCandidate(_)) => {
+                return Ok(None);
+            }
+            Err(e) => return Err(e),
+        };
+        let pick = d.ranked.iter().enumerate().find(|(_, c)| {
+            c.gain.total() >= self.min_gain && !ctx.near_failed([c.pose.x, c.pose.y])
+        });
+        let Some((i, c)) = pick else {
+            return Ok(None);
+        };
+        let goal = [c.pose.x, c.pose.y];
+        let score = c.score;
+        let path = if i == 0 {
+            Some(d.path)
+        } else {
+            ctx.path_to(goal)
+        };
+        Ok(path.map(|path| Plan {
+            goal,
+            path,
+            score,
+            kind: GoalKind::Viewpoint,
+        }))
+    }
+}
+
+impl Policy for NbvPolicy {
+    fn name(&self) -> &str {
+        "nbv"
+    }
+
+    fn decide(&mut self, ctx: &mut DecisionContext<'_>) -> Result<Outcome, PlannerError> {
+        if let Some(plan) = self.viewpoint(ctx)? {
+            return Ok(Outcome::Goal(plan));
+        }
+        Ok(ctx.nearest_frontier())
+    }
+}
