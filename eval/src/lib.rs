@@ -3,6 +3,10 @@
 //! - [`world`]: the JSON world format of `INTERFACE.md` (bounds as walls, polygonal
 //!   obstacles, cylindrical landmarks, start pose, robot and sensor), validated so that
 //!   every error names its field; built-in worlds `arena` (default), `office`, `field`.
+//! - [`worldgen`]: seeded generated worlds (`maze`, `rooms`, `loop`, `corridor`,
+//!   `clutter`, `open`), connected by construction and checked; `gen:KIND:SEED[:SIZE]`
+//!   names one wherever a world is loaded. [`reach`]: which landmarks a disc robot can
+//!   drive to see (configuration-space flood fill plus line of sight), for scoring.
 //! - [`sim`]: a unicycle disc robot advanced by a fixed tick to the exact arc end point
 //!   along its chord (so the swept disc is a capsule and collision tests are exact),
 //!   odometry whose error variance grows linearly with distance and rotation, a bearing
@@ -50,7 +54,9 @@ pub mod geom;
 pub mod nbv;
 pub mod plot;
 pub mod qualmap;
+pub mod reach;
 pub mod record;
 pub mod sim;
 pub mod surfaces;
 pub mod world;
+pub mod worldgen;

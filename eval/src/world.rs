@@ -172,8 +172,13 @@ impl World {
         Ok(world)
     }
 
-    /// Load a built-in world by name, or else a world file by path.
+    /// Load a built-in world by name, a generated world named `gen:KIND:SEED[:SIZE]`
+    /// (e.g. `gen:maze:3:20`: kind, seed and optional longer side in metres, default
+    /// generator parameters; see [`crate::worldgen`]), or else a world file by path.
     pub fn load(path_or_builtin_name: &str) -> Result<World, WorldError> {
+        if let Some(generated) = crate::worldgen::from_spec(path_or_builtin_name) {
+            return generated;
+        }
         if let Some(w) = World::builtin(path_or_builtin_name) {
             return Ok(w);
         }

@@ -5,3 +5,4 @@ mod record;
 mod sim;
 mod tfg_office;
 mod world;
+mod worldgen;
