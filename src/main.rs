@@ -32,6 +32,11 @@ enum Command {
     Propagate(cli::propagate::Args),
     /// Plan a path with the PRM on a world's true obstacles.
     Plan(cli::plan::Args),
+    /// Generated worlds (maze, rooms, loop, corridor, clutter, open).
+    Worlds {
+        #[command(subcommand)]
+        cmd: cli::worlds::Cmd,
+    },
     /// Benchmarks and paper-table reproductions.
     Bench {
         #[command(subcommand)]
@@ -75,6 +80,7 @@ fn main() {
         Command::Triplet { cmd } => cli::triplet::run(cmd),
         Command::Propagate(a) => cli::propagate::run(a),
         Command::Plan(a) => cli::plan::run(a),
+        Command::Worlds { cmd } => cli::worlds::run(cmd),
         Command::Bench { cmd } => match cmd {
             BenchCmd::Triplet(a) => cli::bench_triplet::run(a),
             BenchCmd::Propagation(a) => cli::bench_propagation::run(a),

@@ -5,4 +5,5 @@ mod cli_explore;
 mod cli_plan;
 mod cli_planner;
 mod cli_qmap;
+mod cli_worlds;
 mod common;

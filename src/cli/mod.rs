@@ -17,6 +17,7 @@ pub mod explore;
 pub mod plan;
 pub mod propagate;
 pub mod triplet;
+pub mod worlds;
 
 /// A command's failure, carrying the exit status the contract gives it.
 #[derive(Debug)]

@@ -17,8 +17,9 @@ use super::{CliError, CliResult, emit_json};
 /// Arguments of `qexplore plan`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// World file (JSON, INTERFACE.md format) or a built-in world name
-    /// (arena, office, field). Default: the built-in default world.
+    /// World file (JSON, INTERFACE.md format), a built-in world name
+    /// (arena, office, field) or a generated world `gen:KIND:SEED[:SIZE]`.
+    /// Default: the built-in default world.
     #[arg(long)]
     pub world: Option<String>,
     /// Start position `X,Y` (metres).
