@@ -328,17 +328,26 @@ pub fn reachable_cells(
     robot_radius: f64,
     cell: f64,
 ) -> Result<(ClearanceGrid, Vec<bool>), EvalError> {
+    let (grid, _, mask) = reach_grid(world, robot_radius, cell)?;
+    Ok((grid, mask))
+}
+
+/// [`reachable_cells`] plus the obstacle set (landmarks included) it was seeded with.
+fn reach_grid(
+    world: &World,
+    robot_radius: f64,
+    cell: f64,
+) -> Result<(ClearanceGrid, ObstacleSet, Vec<bool>), EvalError> {
     if !(robot_radius.is_finite() && robot_radius > 0.0) {
         return Err(EvalError::param(
             "robot_radius",
             format!("must be positive and finite, got {robot_radius}"),
         ));
     }
-    let r_eff = robot_radius + cell / 2.0;
-    let grid = ClearanceGrid::new(world, cell, r_eff, true)?;
+    let grid = ClearanceGrid::new(world, cell, robot_radius + cell / 2.0, true)?;
     let set = world.obstacle_set(true)?;
     let mask = flood_from_start(world, &grid, &set, robot_radius);
-    Ok((grid, mask))
+    Ok((grid, set, mask))
 }
 
 fn flood_from_start(
@@ -379,15 +388,7 @@ pub fn reachable_landmarks(
     robot_radius: f64,
     cell: f64,
 ) -> Result<Vec<u32>, EvalError> {
-    if !(robot_radius.is_finite() && robot_radius > 0.0) {
-        return Err(EvalError::param(
-            "robot_radius",
-            format!("must be positive and finite, got {robot_radius}"),
-        ));
-    }
-    let grid = ClearanceGrid::new(world, cell, robot_radius + cell / 2.0, true)?;
-    let set = world.obstacle_set(true)?;
-    let mask = flood_from_start(world, &grid, &set, robot_radius);
+    let (grid, set, mask) = reach_grid(world, robot_radius, cell)?;
     let first_landmark = world.obstacles.len();
     let range = world.sensor.max_range;
     let (nx, ny) = grid.dims();
