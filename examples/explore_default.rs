@@ -9,7 +9,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     let policy: PolicyKind = args.next().as_deref().unwrap_or("nbv").parse()?;
     let world = match args.next() {
-        Some(w) => World::load(&w)?,
+        Some(w) => eval::worldgen::load(&w)?,
         None => World::default_world(),
     };
     let params = ExploreParams::default();

@@ -109,7 +109,7 @@ pub fn host_loop(
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     let world = match args.next() {
-        Some(w) => World::load(&w)?,
+        Some(w) => eval::worldgen::load(&w)?,
         None => World::default_world(),
     };
     let seed: u64 = args.next().map(|s| s.parse()).transpose()?.unwrap_or(0);

@@ -172,7 +172,8 @@ impl World {
         Ok(world)
     }
 
-    /// Load a built-in world by name, or else a world file by path.
+    /// Load a built-in world by name, or else a world file by path (generated worlds
+    /// `gen:KIND:SEED[:SIZE]` are loaded by `worldgen::load`, which falls back to this).
     pub fn load(path_or_builtin_name: &str) -> Result<World, WorldError> {
         if let Some(w) = World::builtin(path_or_builtin_name) {
             return Ok(w);

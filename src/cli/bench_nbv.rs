@@ -98,7 +98,7 @@ pub fn run(args: Args) -> CliResult {
     let mut rows = Vec::new();
     if let Some(path) = &args.world {
         let name = path.to_string_lossy().to_string();
-        let w = eval::world::World::load(&name)
+        let w = eval::worldgen::load(&name)
             .map_err(|e| CliError::bad(format!("--world {name}: {e}")))?;
         let polys: Vec<Vec<[f64; 2]>> = w.obstacles.iter().map(|o| o.polygon.clone()).collect();
         let lms: Vec<(u32, [f64; 2])> = w.landmarks.iter().map(|l| (l.id, [l.x, l.y])).collect();

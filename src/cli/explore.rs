@@ -47,7 +47,7 @@ pub struct Args {
 pub fn load_world(spec: Option<&str>) -> Result<World, CliError> {
     match spec {
         None => Ok(World::default_world()),
-        Some(s) => World::load(s).map_err(|e| CliError::bad(format!("--world {s}: {e}"))),
+        Some(s) => eval::worldgen::load(s).map_err(|e| CliError::bad(format!("--world {s}: {e}"))),
     }
 }
 
