@@ -368,6 +368,45 @@ impl Belief {
         Ok(())
     }
 
+    /// An EKF update with a direct measurement `z` of the pose (e.g. from scan matching)
+    /// with covariance `cov`; χ²-gated like the landmark updates (a rejected one returns
+    /// `false`). The pose–landmark cross-covariances carry the correction to the
+    /// landmarks. O(n²).
+    ///
+    /// # Errors
+    /// [`PlannerError::NotFinite`] for a non-finite measurement,
+    /// [`PlannerError::NotPositiveDefinite`] for a bad covariance.
+    pub fn update_pose(&mut self, z: Pose2, cov: Matrix3<f64>) -> Result<bool, PlannerError> {
+        check_finite("pose measurement", &[z.x, z.y, z.theta])?;
+        check_finite("pose measurement covariance", cov.as_slice())?;
+        let n = self.mean.len();
+        let nu = DVector::from_vec(vec![
+            z.x - self.mean[0],
+            z.y - self.mean[1],
+            wrap_angle(z.theta - self.mean[2]),
+        ]);
+        let ph = self.cov.columns(0, 3).into_owned();
+        let s = self.cov.view((0, 0), (3, 3)).into_owned()
+            + DMatrix::from_column_slice(3, 3, cov.as_slice());
+        let s_inv = s
+            .cholesky()
+            .ok_or_else(|| PlannerError::NotPositiveDefinite("pose innovation covariance".into()))?
+            .inverse();
+        let d2 = (nu.transpose() * &s_inv * &nu)[(0, 0)];
+        if self.params.gate > 0.0 && d2 > self.params.gate {
+            return Ok(false);
+        }
+        let k = &ph * &s_inv;
+        self.mean += &k * &nu;
+        self.mean[2] = wrap_angle(self.mean[2]);
+        let hp = ph.transpose();
+        self.cov -= &k * hp;
+        let p = &self.cov;
+        self.cov = (p + p.transpose()) * 0.5;
+        debug_assert_eq!(self.cov.nrows(), n);
+        Ok(true)
+    }
+
     /// Apply one cycle's detections (in input order). Unknown landmarks with a range are
     /// initialised; unknown bearing-only ones go through delayed initialisation.
     /// O(m·n²) for m detections.

@@ -206,7 +206,7 @@ fn budgets_stop_with_their_name_and_done_is_sticky() {
     // The default budget scales with the map.
     let p = ExplorerParams::default();
     assert_eq!(p.budget([0.0, 0.0, 10.0, 6.0]).0, 40);
-    assert_eq!(p.budget([0.0, 0.0, 30.0, 30.0]).0, 225);
+    assert_eq!(p.budget([0.0, 0.0, 30.0, 30.0]).0, 600);
     assert!(p.budget([0.0, 0.0, 30.0, 30.0]).1 > p.budget([0.0, 0.0, 10.0, 6.0]).1);
 }
 

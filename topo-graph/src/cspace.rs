@@ -11,7 +11,10 @@
 //! **Reachability.** [`ClearanceGrid::reach`] runs Dijkstra from the robot over the
 //! cells whose clearance is at least the robot radius, 8-connected (a diagonal step also
 //! needs both side cells free, so it never cuts a corner), with step costs 1 and √2 cells.
-//! A cell is *reachable* when its cost is finite. Where the robot itself sits closer than
+//! Steps into cells with less clearance than `prefer` cost more (by a factor up to
+//! 1 + `PREFER_WEIGHT`, linear in the shortfall), so grid paths keep to the middle of
+//! corridors and doors the way a costmap's inflation does. A cell is *reachable* when
+//! its cost is finite. Where the robot itself sits closer than
 //! its radius to a surface (a doorway), the search starts from the free cells within
 //! `start_slack` of it. Unknown space counts as free (what the robot has not seen is not
 //! an obstacle yet), as in the planner's roadmap; the grid's extent is the map's bounds.
@@ -53,6 +56,8 @@ pub struct Reach {
     ny: usize,
     cost: Vec<f64>,
     parent: Vec<u32>,
+    clear: Vec<f64>,
+    prefer: f64,
     start: Point,
 }
 
@@ -71,6 +76,10 @@ impl Ord for Item {
 }
 
 const NONE: u32 = u32::MAX;
+
+/// Cost factor of a step into a cell with no clearance beyond the robot's (see the
+/// module documentation).
+pub const PREFER_WEIGHT: f64 = 3.0;
 
 impl ClearanceGrid {
     /// An empty field (no surfaces: every cell at `cap`) of `cell`-sized squares over
@@ -184,14 +193,17 @@ impl ClearanceGrid {
     /// Dijkstra from `start` over the cells free for a disc of `radius` (clearance ≥
     /// `radius`, and outside every disc `(centre, r)` of `discs` grown by `radius`). When
     /// the start cell is not free, every free cell within `start_slack` of the start seeds
-    /// the search at its distance. `O(N log N + L (r/cell)²)`.
+    /// the search at its distance. Steps are dearer into cells with clearance below
+    /// `prefer` (see the module documentation). `O(N log N + L (r/cell)²)`.
     pub fn reach(
         &self,
         start: Point,
         radius: f64,
         discs: &[([f64; 2], f64)],
         start_slack: f64,
+        prefer: f64,
     ) -> Reach {
+        let prefer = prefer.max(radius + 1e-9);
         let n = self.nx * self.ny;
         let mut free: Vec<bool> = self.dist.iter().map(|d| *d >= radius).collect();
         for (c, r) in discs {
@@ -268,7 +280,8 @@ impl ClearanceGrid {
                 } else {
                     self.cell
                 };
-                let nc = c + step;
+                let short = ((prefer - self.dist[m]) / (prefer - radius)).clamp(0.0, 1.0);
+                let nc = c + step * (1.0 + PREFER_WEIGHT * short);
                 if nc < cost[m] {
                     cost[m] = nc;
                     parent[m] = k as u32;
@@ -284,6 +297,8 @@ impl ClearanceGrid {
             ny: self.ny,
             cost,
             parent,
+            clear: self.dist.clone(),
+            prefer,
             start,
         }
     }
@@ -342,8 +357,9 @@ impl Reach {
                 if !c.is_finite() || (self.centre(k) - p).norm() > radius {
                     continue;
                 }
-                // Prefer cells close to p, then cheap ones.
-                let key = (self.centre(k) - p).norm() * 4.0 + c;
+                // Prefer cells close to p, then cheap ones with room around them.
+                let short = (self.prefer - self.clear[k]).max(0.0);
+                let key = (self.centre(k) - p).norm() * 4.0 + c + 4.0 * short;
                 if best.is_none_or(|(bk, _)| key < bk) {
                     best = Some((key, k));
                 }
@@ -405,7 +421,7 @@ mod tests {
             let o = wall_with_gap(gap);
             let mut g = ClearanceGrid::new(bounds, 0.1, 1.0).unwrap();
             g.rebuild(&o);
-            let r = g.reach(p(2.0, 3.0), 0.32, &[], 0.5);
+            let r = g.reach(p(2.0, 3.0), 0.32, &[], 0.5, 0.5);
             assert_eq!(r.reachable(p(8.0, 3.0)), passable, "gap {gap}");
             if passable {
                 let path = r.path_to(p(8.0, 3.0)).unwrap();
@@ -414,6 +430,12 @@ mod tests {
                     assert!(o.distance(*q) >= 0.32 - 1e-9, "{q:?}");
                 }
                 assert!(r.cost_at(p(8.0, 3.0)).unwrap() >= 6.0 - 0.2);
+                // Through the door's middle: the grid path keeps to y ≈ 3 there.
+                let at_door = path
+                    .iter()
+                    .min_by(|a, b| (a.x - 5.0).abs().total_cmp(&(b.x - 5.0).abs()))
+                    .unwrap();
+                assert!((at_door.y - 3.0).abs() <= 0.1, "{at_door:?}");
             }
         }
     }
@@ -435,13 +457,13 @@ mod tests {
         let mut g = ClearanceGrid::new([0.0, 0.0, 10.0, 6.0], 0.1, 1.0).unwrap();
         g.rebuild(&o);
         // A landmark cylinder in the gap closes it.
-        let r = g.reach(p(2.0, 3.0), 0.32, &[([5.0, 3.0], 0.15)], 0.5);
+        let r = g.reach(p(2.0, 3.0), 0.32, &[([5.0, 3.0], 0.15)], 0.5, 0.5);
         assert!(!r.reachable(p(8.0, 3.0)));
         // A start 0.2 m from the wall (inside the disc's clearance) joins through slack.
-        let r = g.reach(p(4.8, 1.0), 0.32, &[], 0.5);
+        let r = g.reach(p(4.8, 1.0), 0.32, &[], 0.5, 0.5);
         assert!(r.reachable(p(2.0, 1.0)));
         assert!(r.reachable(p(8.0, 3.0)));
-        assert!(g.reach(p(4.8, 1.0), 0.32, &[], 0.0).reachable_cells() == 0);
+        assert!(g.reach(p(4.8, 1.0), 0.32, &[], 0.0, 0.5).reachable_cells() == 0);
     }
 
     #[test]

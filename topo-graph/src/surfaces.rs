@@ -7,7 +7,14 @@
 //! it is farther than `merge_distance` from the surfaces already known (so re-observing
 //! a wall does not duplicate it). The known surfaces, plus the landmark cylinders at
 //! their estimated positions, form an `ObstacleSet` for planning and control.
-//! `O(N)` per scan for `N` beams plus `O(S log n)` look-ups for `S` new segments.
+//!
+//! **Carving.** A known segment that later beams see through is removed: a beam that
+//! crosses it more than `carve_margin` before its own return (or before the maximum
+//! range, for a beam that hit nothing), at more than `carve_min_angle` from the segment's
+//! direction (a grazing crossing is weak evidence), counts one miss; after `carve_misses`
+//! misses the segment goes. Copies of a wall drawn with a pose or heading error, and
+//! grazing-angle artefacts, would otherwise close corridors and doors for good.
+//! `O(N log n)` per scan for `N` beams plus `O(S log n)` look-ups for `S` new segments.
 
 use serde::{Deserialize, Serialize};
 
@@ -36,6 +43,12 @@ pub struct SurfaceParams {
     pub merge_distance: f64,
     /// Returns beyond this range are ignored (m); farther returns are less precise.
     pub max_range: f64,
+    /// Carving: a beam must cross a segment this far before its return to count (m).
+    pub carve_margin: f64,
+    /// Carving: smallest angle between a crossing beam and the segment (rad).
+    pub carve_min_angle: f64,
+    /// Carving: misses that remove a segment (0 turns carving off).
+    pub carve_misses: usize,
 }
 
 impl Default for SurfaceParams {
@@ -45,6 +58,9 @@ impl Default for SurfaceParams {
             tolerance: 0.04,
             merge_distance: 0.08,
             max_range: 5.0,
+            carve_margin: 0.2,
+            carve_min_angle: 0.35,
+            carve_misses: 2,
         }
     }
 }
@@ -54,6 +70,7 @@ impl Default for SurfaceParams {
 pub struct SurfaceMap {
     params: SurfaceParams,
     segments: Vec<(Point, Point)>,
+    misses: Vec<usize>,
     set: ObstacleSet,
 }
 
@@ -84,6 +101,7 @@ impl SurfaceMap {
         SurfaceMap {
             params,
             segments: Vec::new(),
+            misses: Vec::new(),
             set: ObstacleSet::new(),
         }
     }
@@ -95,6 +113,7 @@ impl SurfaceMap {
         pose: [f64; 3],
         scan: &RangeScan,
     ) -> Result<Vec<(Point, Point)>, TopoError> {
+        let mut boxes = self.carve(pose, scan)?;
         let mut runs: Vec<Vec<Point>> = Vec::new();
         let mut cur: Vec<Point> = Vec::new();
         for (a, r) in scan.angles.iter().zip(&scan.ranges) {
@@ -138,7 +157,6 @@ impl SurfaceMap {
                 dp(run, self.params.tolerance, &mut segs);
             }
         }
-        let mut boxes = Vec::new();
         for (a, b) in segs {
             if (b - a).norm() < 1e-6 {
                 continue;
@@ -156,12 +174,83 @@ impl SurfaceMap {
             }
             self.set.add_segment(a, b)?;
             self.segments.push((a, b));
+            self.misses.push(0);
             boxes.push((
                 Point::new(a.x.min(b.x), a.y.min(b.y)),
                 Point::new(a.x.max(b.x), a.y.max(b.y)),
             ));
         }
         Ok(boxes)
+    }
+
+    /// Count the misses of the segments this scan's beams see through and remove those
+    /// with `carve_misses` of them (see the module documentation); the removed
+    /// segments' boxes. `O(N log n)`.
+    fn carve(
+        &mut self,
+        pose: [f64; 3],
+        scan: &RangeScan,
+    ) -> Result<Vec<(Point, Point)>, TopoError> {
+        let p = &self.params;
+        if p.carve_misses == 0 || self.segments.is_empty() {
+            return Ok(Vec::new());
+        }
+        let origin = Point::new(pose[0], pose[1]);
+        let mut doomed = false;
+        for (a, r) in scan.angles.iter().zip(&scan.ranges) {
+            let reach = r.unwrap_or(scan.max_range).min(scan.max_range) - p.carve_margin;
+            if reach <= 0.0 {
+                continue;
+            }
+            let th = pose[2] + a;
+            let dir = crate::collision::Vector::new(th.cos(), th.sin());
+            let Some(hit) = self.set.ray_cast(origin, dir, reach) else {
+                continue;
+            };
+            let crate::collision::ShapeId::Obstacle(i) = hit.shape else {
+                continue;
+            };
+            let Some((sa, sb)) = self.segments.get(i) else {
+                continue;
+            };
+            let d = *sb - *sa;
+            let len = d.norm();
+            if len <= 0.0 {
+                continue;
+            }
+            let sin = (d.x * dir.y - d.y * dir.x).abs() / len;
+            if sin < p.carve_min_angle.sin() {
+                continue;
+            }
+            self.misses[i] += 1;
+            doomed |= self.misses[i] >= p.carve_misses;
+        }
+        if !doomed {
+            return Ok(Vec::new());
+        }
+        let mut removed = Vec::new();
+        let mut keep = Vec::with_capacity(self.segments.len());
+        let mut misses = Vec::with_capacity(self.segments.len());
+        for (seg, m) in self.segments.iter().zip(&self.misses) {
+            if *m >= p.carve_misses {
+                let (a, b) = *seg;
+                removed.push((
+                    Point::new(a.x.min(b.x), a.y.min(b.y)),
+                    Point::new(a.x.max(b.x), a.y.max(b.y)),
+                ));
+            } else {
+                keep.push(*seg);
+                misses.push(*m);
+            }
+        }
+        let mut set = ObstacleSet::new();
+        for (a, b) in &keep {
+            set.add_segment(*a, *b)?;
+        }
+        self.set = set;
+        self.segments = keep;
+        self.misses = misses;
+        Ok(removed)
     }
 
     /// The known segments.
@@ -251,6 +340,14 @@ impl KnownMap {
         match self {
             KnownMap::Surfaces(m) => m.distance(p),
             KnownMap::Tfg(_, cache) => cache.distance(p),
+        }
+    }
+
+    /// The known surfaces alone (no landmark cylinders), without a copy.
+    pub fn surface_set(&self) -> &ObstacleSet {
+        match self {
+            KnownMap::Surfaces(m) => &m.set,
+            KnownMap::Tfg(_, cache) => cache,
         }
     }
 

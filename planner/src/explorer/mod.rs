@@ -48,7 +48,7 @@
 //! ```
 //! use planner::Pose2;
 //! use planner::explorer::{CycleInput, Explorer, ExplorerParams, ExplorerSetup, Motion, PolicyKind, Status};
-//! use topo_graph::scan::RangeScan;
+//! use topo_graph::scan::{MatchParams, RangeScan, match_scan};
 //!
 //! let setup = ExplorerSetup { bounds: [0.0, 0.0, 8.0, 6.0], start: Pose2::new(1.0, 1.0, 0.0), ..Default::default() };
 //! let params = ExplorerParams::default();
@@ -81,7 +81,7 @@ use serde::{Deserialize, Serialize};
 use topo_graph::coverage::CoverageGrid;
 use topo_graph::cspace::ClearanceGrid;
 use topo_graph::prm::{Prm, PrmParams};
-use topo_graph::scan::RangeScan;
+use topo_graph::scan::{MatchParams, RangeScan, match_scan};
 use topo_graph::surfaces::{KnownMap, SurfaceMap, SurfaceParams};
 use topo_graph::{DiscChecker, ObstacleSet, Point, ValidityChecker};
 
@@ -214,6 +214,11 @@ pub struct ExplorerParams {
     pub surfaces: SurfaceParams,
     /// Keep the known obstacles in `topo_graph::tfg` (true) or in [`SurfaceMap`] (false).
     pub use_tfg: bool,
+    /// Correct the pose by matching each integrated scan against the known surfaces
+    /// (`topo_graph::scan::match_scan`), as an EKF pose update, before the scan is added.
+    pub scan_matching: bool,
+    /// Scan-matching parameters.
+    pub scan_match: MatchParams,
     /// Roadmap parameters (its seed is replaced by the run seed).
     pub prm: PrmParams,
     /// Pure-pursuit parameters (speed limits are taken from the robot).
@@ -222,6 +227,11 @@ pub struct ExplorerParams {
     pub coverage_cell: f64,
     /// Clearance-grid cell for reachability (m).
     pub reach_cell: f64,
+    /// Reachability (and the paths the clearance grid gives) keeps the robot's own radius
+    /// plus this margin (at least half a grid cell plus 1 cm) clear of known obstacles:
+    /// a gap the robot can pass is reachable even where the inflated planning disc does
+    /// not fit (m).
+    pub reach_margin: f64,
     /// A frontier cell is moved to the nearest reachable cell within this distance (m).
     pub frontier_search: f64,
     /// Smallest frontier cluster (cells).
@@ -231,6 +241,9 @@ pub struct ExplorerParams {
     /// A goal reached again within `failed_goal_radius` of an earlier reached goal joins
     /// the failed goals.
     pub fail_revisited_goals: bool,
+    /// Failures at one place (within `failed_goal_radius`) after which it is blacklisted
+    /// for good; before that it is only avoided while other goals exist.
+    pub blacklist_after: usize,
     /// Random policy: samples drawn per decision.
     pub random_samples: usize,
     /// NBV policy: viewpoints with less total expected gain are not goals (the nearest
@@ -269,6 +282,8 @@ impl Default for ExplorerParams {
             qualmap: QualMapParams::default(),
             surfaces: SurfaceParams::default(),
             use_tfg: false,
+            scan_matching: true,
+            scan_match: MatchParams::default(),
             prm: PrmParams {
                 samples: 500,
                 ..PrmParams::default()
@@ -276,10 +291,12 @@ impl Default for ExplorerParams {
             pursuit: PursuitParams::default(),
             coverage_cell: 0.25,
             reach_cell: 0.1,
+            reach_margin: 0.06,
             frontier_search: 0.6,
             frontier_min_cells: 4,
             failed_goal_radius: 0.6,
             fail_revisited_goals: true,
+            blacklist_after: 3,
             random_samples: 40,
             nbv_min_gain: 0.05,
             nbv: NbvParams::default(),
@@ -292,16 +309,28 @@ impl Default for ExplorerParams {
 impl ExplorerParams {
     /// The decision and cycle budgets for a map of extent `bounds`: the explicit
     /// `max_steps` / `max_ticks`, or else derived from the area A (m²): decisions
-    /// max(40, ⌈A / 4⌉), cycles max(12 000, ⌈40 · A⌉).
+    /// max(40, ⌈A / 1.5⌉), cycles max(12 000, ⌈60 · A⌉).
     pub fn budget(&self, bounds: [f64; 4]) -> (usize, usize) {
         let area = ((bounds[2] - bounds[0]) * (bounds[3] - bounds[1])).max(0.0);
         let steps = self
             .max_steps
-            .unwrap_or_else(|| ((area / 4.0).ceil() as usize).max(40));
+            .unwrap_or_else(|| ((area / 1.5).ceil() as usize).max(40));
         let ticks = self
             .max_ticks
-            .unwrap_or_else(|| ((area * 40.0).ceil() as usize).max(12_000));
+            .unwrap_or_else(|| ((area * 60.0).ceil() as usize).max(12_000));
         (steps, ticks)
+    }
+
+    /// The disc radius reachability uses for a robot of `radius`: `radius` plus
+    /// max(`reach_margin`, `reach_cell`/2 + 0.01).
+    pub fn reach_radius(&self, radius: f64) -> f64 {
+        radius + self.reach_margin.max(0.5 * self.reach_cell + 0.01)
+    }
+
+    /// The clearance a clearance-grid path keeps (exactly, between cell centres):
+    /// [`ExplorerParams::reach_radius`] less half a cell, which is more than `radius`.
+    pub fn reach_slack(&self, radius: f64) -> f64 {
+        self.reach_radius(radius) - 0.5 * self.reach_cell
     }
 
     /// Check every field's range, the nested ones included (named `qualmap.<field>`,
@@ -322,6 +351,7 @@ impl ExplorerParams {
         check_count("escape_after", self.escape_after, 0, 1_000)?;
         check_count("frontier_min_cells", self.frontier_min_cells, 1, 1_000_000)?;
         check_count("random_samples", self.random_samples, 1, 1_000_000)?;
+        check_count("blacklist_after", self.blacklist_after, 1, 1_000)?;
         for (f, v) in [
             ("keyframe_distance", self.keyframe_distance),
             ("keyframe_rotation", self.keyframe_rotation),
@@ -344,6 +374,7 @@ impl ExplorerParams {
             ("stuck_distance", self.stuck_distance),
             ("failed_goal_radius", self.failed_goal_radius),
             ("frontier_search", self.frontier_search),
+            ("reach_margin", self.reach_margin),
             ("nbv_min_gain", self.nbv_min_gain),
         ] {
             check_range(f, v, 0.0, f64::INFINITY)?;
@@ -357,6 +388,12 @@ impl ExplorerParams {
             other => PlannerError::from(other),
         })?;
         self.pursuit.validate().map_err(|e| within("pursuit", e))?;
+        self.scan_match.validate().map_err(|e| match e {
+            topo_graph::TopoError::InvalidParameter { name, reason } => {
+                PlannerError::invalid(format!("scan_match.{name}"), reason)
+            }
+            other => PlannerError::from(other),
+        })?;
         Ok(())
     }
 }
@@ -445,8 +482,10 @@ pub enum ReplanReason {
     Start,
     /// The goal was reached.
     GoalReached,
-    /// New surfaces block the path, or the safety check stopped the robot.
+    /// New surfaces block the rest of the path.
     PathBlocked,
+    /// The reactive check on the scan refused the motion three cycles in a row.
+    SafetyStop,
     /// `replan_period` passed.
     Period,
     /// The robot barely moved for `stuck_time`.
@@ -468,6 +507,7 @@ impl ReplanReason {
             ReplanReason::Start => "start",
             ReplanReason::GoalReached => "goal_reached",
             ReplanReason::PathBlocked => "path_blocked",
+            ReplanReason::SafetyStop => "safety_stop",
             ReplanReason::Period => "period",
             ReplanReason::Stuck => "stuck",
             ReplanReason::NoProgress => "no_progress",
@@ -578,21 +618,57 @@ pub trait ExplorerObserver {
 pub struct NoObserver;
 impl ExplorerObserver for NoObserver {}
 
-/// Failed and reached goals (the blacklist and the revisit memory).
+/// A place where goals failed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FailedGoal {
+    /// Where (the first failed goal there).
+    pub position: [f64; 2],
+    /// Failures within `failed_goal_radius` of it.
+    pub count: usize,
+    /// The decision count at the last failure.
+    pub decision: usize,
+}
+
+/// Failed and reached goals: the blacklist and the revisit memory.
+///
+/// A place whose goal failed (blocked, stuck, no progress, revisited, or reported by the
+/// host) is avoided while other goals exist; after `blacklist_after` failures there it
+/// is blacklisted for good. Frontier goals fall back to the places avoided but not yet
+/// blacklisted before the core reports [`StopReason::FrontiersBlacklisted`].
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct GoalMemory {
-    /// Goals that failed (blocked, stuck, no progress, revisited, or reported by the host).
-    pub failed: Vec<[f64; 2]>,
+    /// Places where goals failed.
+    pub failed: Vec<FailedGoal>,
     /// Goals reached.
     pub reached: Vec<[f64; 2]>,
 }
 
 impl GoalMemory {
-    /// Whether `g` lies within `radius` of a failed goal. `O(failed)`.
-    pub fn is_failed(&self, g: [f64; 2], radius: f64) -> bool {
-        self.failed
-            .iter()
-            .any(|f| (f[0] - g[0]).hypot(f[1] - g[1]) < radius)
+    /// Record a failure at `g` (merged with a place within `radius`). `O(failed)`.
+    pub fn fail(&mut self, g: [f64; 2], radius: f64, decision: usize) {
+        match self
+            .failed
+            .iter_mut()
+            .find(|f| (f.position[0] - g[0]).hypot(f.position[1] - g[1]) < radius)
+        {
+            Some(f) => {
+                f.count += 1;
+                f.decision = decision;
+            }
+            None => self.failed.push(FailedGoal {
+                position: g,
+                count: 1,
+                decision,
+            }),
+        }
+    }
+
+    /// Whether `g` lies within `radius` of a place where a goal failed at least
+    /// `min_count` times. `O(failed)`.
+    pub fn is_failed(&self, g: [f64; 2], radius: f64, min_count: usize) -> bool {
+        self.failed.iter().any(|f| {
+            f.count >= min_count && (f.position[0] - g[0]).hypot(f.position[1] - g[1]) < radius
+        })
     }
 }
 
@@ -732,7 +808,7 @@ impl Explorer {
         } else {
             KnownMap::Surfaces(SurfaceMap::new(params.surfaces))
         };
-        let cap = (r.radius + params.inflation).max(r.radius) + 0.3;
+        let cap = (r.radius + params.inflation).max(params.reach_radius(r.radius)) + 0.3;
         let clearance = ClearanceGrid::new(b, params.reach_cell, cap)?;
         let budget = params.budget(b);
         Ok(Explorer {
@@ -855,7 +931,8 @@ impl Explorer {
     /// the next cycle.
     pub fn fail_goal(&mut self) {
         if let Some(p) = &self.plan {
-            self.memory.failed.push(p.goal);
+            let g = p.goal;
+            self.fail(g);
         }
         self.pending = Some(ReplanReason::GoalFailed);
     }
@@ -1092,6 +1169,20 @@ impl Explorer {
         let Some(scan) = &self.last_scan else {
             return Ok(false);
         };
+        if self.params.scan_matching {
+            let p = self.belief.pose();
+            let set = self.surfaces.surface_set();
+            if let Some(m) = match_scan(set, [p.x, p.y, p.theta], scan, &self.params.scan_match) {
+                let c = m.covariance;
+                let cov = Matrix3::new(
+                    c[0][0], c[0][1], c[0][2], c[1][0], c[1][1], c[1][2], c[2][0], c[2][1], c[2][2],
+                );
+                // A rejected (gated) or ill-conditioned match leaves the pose alone.
+                let _ = self
+                    .belief
+                    .update_pose(Pose2::new(m.pose[0], m.pose[1], m.pose[2]), cov);
+            }
+        }
         let p = self.belief.pose();
         let pose = [p.x, p.y, p.theta];
         self.coverage.integrate(pose, scan);
@@ -1168,7 +1259,7 @@ impl Explorer {
             let moved = (pose.x - d.anchor.1.x).hypot(pose.y - d.anchor.1.y);
             if moved < self.params.stuck_distance {
                 if let Some(g) = goal {
-                    self.memory.failed.push(g);
+                    self.fail(g);
                 }
                 return Ok(Some(ReplanReason::Stuck));
             }
@@ -1184,11 +1275,16 @@ impl Explorer {
                     dd.progress = (dist, now);
                 }
             } else if now - since >= self.params.progress_timeout {
-                self.memory.failed.push(g);
+                self.fail(g);
                 return Ok(Some(ReplanReason::NoProgress));
             }
         }
         Ok(None)
+    }
+
+    fn fail(&mut self, g: [f64; 2]) {
+        self.memory
+            .fail(g, self.params.failed_goal_radius, self.decisions);
     }
 
     fn arrived(&mut self, g: [f64; 2]) {
@@ -1200,7 +1296,7 @@ impl Explorer {
                 .iter()
                 .any(|q| (q[0] - g[0]).hypot(q[1] - g[1]) < r)
         {
-            self.memory.failed.push(g);
+            self.fail(g);
         }
         self.memory.reached.push(g);
     }
@@ -1241,11 +1337,12 @@ impl Explorer {
             }
             if give_up {
                 if let Some(p) = &self.plan {
-                    self.memory.failed.push(p.goal);
+                    let g = p.goal;
+                    self.fail(g);
                 }
                 // Make sure the surfaces that stopped us reach the roadmap.
                 self.integrate_scan()?;
-                return Ok(DriveResult::Replan(ReplanReason::PathBlocked));
+                return Ok(DriveResult::Replan(ReplanReason::SafetyStop));
             }
         } else if let Phase::Driving(d) = &mut self.phase {
             d.blocked_ticks = 0;
@@ -1331,12 +1428,12 @@ impl Explorer {
         // Recover from a spot where paths keep being refused.
         if reason != ReplanReason::Recovered {
             let driven = self.odometer - self.decision_odometer;
-            self.blocked_streak =
-                if reason == ReplanReason::PathBlocked && driven < self.params.escape_distance {
-                    self.blocked_streak + 1
-                } else {
-                    0
-                };
+            let blocked = matches!(reason, ReplanReason::PathBlocked | ReplanReason::SafetyStop);
+            self.blocked_streak = if blocked && driven < self.params.escape_distance {
+                self.blocked_streak + 1
+            } else {
+                0
+            };
             if !self.params.suggest_only
                 && self.params.escape_after > 0
                 && self.blocked_streak >= self.params.escape_after
@@ -1386,10 +1483,12 @@ impl Explorer {
         }
         self.changed.clear();
         let cylinders = self.cylinders();
+        let reach_radius = self.params.reach_radius(r);
         let reach = self.clearance.reach(
             Point::new(here.x, here.y),
-            plan_radius,
+            reach_radius,
             &cylinders,
+            reach_radius + 0.2,
             plan_radius + 0.2,
         );
         let outcome = {
@@ -1446,6 +1545,17 @@ impl Explorer {
             self.phase = Phase::Waiting { t_start: self.time };
         } else {
             self.pursuit.set_path(&plan.path)?;
+            // A clearance-grid path may pass where the decision's disc does not fit: the
+            // fresh-surface re-check then uses the clearance it was planned with.
+            let valid = plan
+                .path
+                .windows(2)
+                .all(|w| checker.motion_valid(pt(w[0]), pt(w[1])));
+            let radius = if valid {
+                radius
+            } else {
+                self.params.reach_slack(r).min(radius)
+            };
             let g = plan.goal;
             let dist = (g[0] - here.x).hypot(g[1] - here.y);
             self.phase = Phase::Driving(Drive {

@@ -18,7 +18,9 @@
 //! up to 32 of its cells; each is moved to the nearest cell within `frontier_search` that
 //! the clearance grid reaches with the planning disc (so detection and reachability agree
 //! with the robot's real clearance); the cheapest such cell by grid path cost is the
-//! cluster's goal. Cells near a failed goal are blacklisted. `O(F · 32 · (s/cell)²)`.
+//! cluster's goal. Cells near a place where a goal failed are avoided while other
+//! frontiers remain, and skipped for good once the place is blacklisted.
+//! `O(F · 32 · (s/cell)²)`.
 
 use rand::RngExt;
 use rand::rngs::ChaCha8Rng;
@@ -109,7 +111,8 @@ pub struct DecisionContext<'a> {
     pub checker: &'a DiscChecker<'a>,
     /// The persistent roadmap.
     pub prm: &'a mut Prm,
-    /// Clearance-grid costs from the robot with the planning disc.
+    /// Clearance-grid costs from the robot for the robot's own disc plus a margin
+    /// ([`ExplorerParams::reach_radius`]).
     pub reach: &'a Reach,
     /// Failed and reached goals.
     pub memory: &'a GoalMemory,
@@ -130,15 +133,25 @@ fn pt(p: [f64; 2]) -> Point {
 }
 
 impl DecisionContext<'_> {
-    /// Whether `g` lies near a failed goal.
+    /// Whether `g` lies near a place where a goal failed.
     pub fn near_failed(&self, g: [f64; 2]) -> bool {
-        self.memory.is_failed(g, self.params.failed_goal_radius)
+        self.memory.is_failed(g, self.params.failed_goal_radius, 1)
     }
 
-    /// A path from the robot to `goal`: the roadmap's when it reaches the goal, else the
-    /// clearance grid's (shortened with the exact motion checker of a disc half a grid
-    /// cell smaller, which the grid path keeps by construction). `None` when neither
-    /// reaches it. `O(roadmap query + path)`.
+    /// Whether `g` lies near a place blacklisted for good (`blacklist_after` failures).
+    pub fn blacklisted(&self, g: [f64; 2]) -> bool {
+        self.memory.is_failed(
+            g,
+            self.params.failed_goal_radius,
+            self.params.blacklist_after,
+        )
+    }
+
+    /// A path from the robot to `goal`: the roadmap's (planning disc) when it reaches the
+    /// goal, else the clearance grid's (the robot's own disc plus a margin, kept to the
+    /// middle of passages; shortened where the planning disc fits). `None` when neither
+    /// reaches it.
+    /// `O(roadmap query + path)`.
     pub fn path_to(&mut self, goal: [f64; 2]) -> Option<Vec<[f64; 2]>> {
         let start = pt(self.pose.xy());
         if let Ok(map) = self.prm.cost_map(self.checker, start)
@@ -147,19 +160,23 @@ impl DecisionContext<'_> {
             return Some(p.points.iter().map(|q| [q.x, q.y]).collect());
         }
         let raw = self.reach.path_to(pt(goal))?;
-        let slack = (self.checker.radius() - 0.5 * self.params.reach_cell).max(0.0);
-        let smooth = DiscChecker::new(self.obstacles, slack).ok().map(|c| {
-            if raw.windows(2).all(|w| c.motion_valid(w[0], w[1])) {
-                smooth_path(raw.clone(), &c, self.prm.params())
-            } else {
-                raw.clone()
-            }
-        });
-        Some(smooth.unwrap_or(raw).iter().map(|q| [q.x, q.y]).collect())
+        // Shortcut only where the planning disc still fits (shortcuts at a smaller disc
+        // would pull the path back against the walls); else keep the grid path, which
+        // keeps to the middle of passages by its clearance cost.
+        let pts = if raw
+            .windows(2)
+            .all(|w| self.checker.motion_valid(w[0], w[1]))
+        {
+            smooth_path(raw, self.checker, self.prm.params())
+        } else {
+            raw
+        };
+        Some(pts.iter().map(|q| [q.x, q.y]).collect())
     }
 
-    /// The reachable frontier goals (see the module documentation).
-    pub fn frontier_goals(&self) -> FrontierGoals {
+    /// The reachable frontier goals (see the module documentation): away from every
+    /// place where a goal failed when `avoid_failed`, else only away from blacklisted ones.
+    pub fn frontier_goals(&self, avoid_failed: bool) -> FrontierGoals {
         let start = self.pose.xy();
         let mut out = FrontierGoals::default();
         for f in self
@@ -180,7 +197,12 @@ impl DecisionContext<'_> {
                 if (g[0] - start[0]).hypot(g[1] - start[1]) < 0.5 {
                     continue;
                 }
-                if self.near_failed(g) {
+                let failed = if avoid_failed {
+                    self.near_failed(g)
+                } else {
+                    self.blacklisted(g)
+                };
+                if failed {
                     blocked = true;
                     continue;
                 }
@@ -206,15 +228,18 @@ impl DecisionContext<'_> {
     /// frontier at all ([`StopReason::Complete`]) or only blacklisted ones
     /// ([`StopReason::FrontiersBlacklisted`]).
     pub fn nearest_frontier(&mut self) -> Outcome {
-        let fg = self.frontier_goals();
-        for f in &fg.goals {
-            if let Some(path) = self.path_to(f.goal) {
-                return Outcome::Goal(Plan {
-                    goal: f.goal,
-                    path,
-                    score: -f.cost,
-                    kind: GoalKind::Frontier,
-                });
+        let mut fg = FrontierGoals::default();
+        for avoid_failed in [true, false] {
+            fg = self.frontier_goals(avoid_failed);
+            for f in &fg.goals {
+                if let Some(path) = self.path_to(f.goal) {
+                    return Outcome::Goal(Plan {
+                        goal: f.goal,
+                        path,
+                        score: -f.cost,
+                        kind: GoalKind::Frontier,
+                    });
+                }
             }
         }
         if fg.blacklisted > 0 {
