@@ -44,6 +44,25 @@ pub enum EvalError {
     /// A failure inside another qexplore crate, with its message.
     #[error("{0}")]
     Upstream(String),
+    /// A map, landmark or log file is missing, unreadable or wrong; `msg` names the
+    /// field or the fault (for example `resolution: must be a positive number`).
+    #[error("{file}: {msg}")]
+    File {
+        /// The file's path as given (or as resolved from another file).
+        file: String,
+        /// What is wrong with it.
+        msg: String,
+    },
+    /// A malformed line of a text log (MRCLAM): `FILE:LINE: msg`.
+    #[error("{file}:{line}: {msg}")]
+    Line {
+        /// The file's path.
+        file: String,
+        /// 1-based line number.
+        line: usize,
+        /// What is wrong with the line.
+        msg: String,
+    },
 }
 
 /// The error returned by world loading and validation (an alias of [`EvalError`]).
@@ -54,6 +73,14 @@ impl EvalError {
     pub fn world(field: impl Into<String>, msg: impl Into<String>) -> Self {
         EvalError::InvalidWorld {
             field: field.into(),
+            msg: msg.into(),
+        }
+    }
+
+    /// Shorthand for [`EvalError::File`].
+    pub fn file(file: impl std::fmt::Display, msg: impl Into<String>) -> Self {
+        EvalError::File {
+            file: file.to_string(),
             msg: msg.into(),
         }
     }

@@ -47,6 +47,7 @@ pub mod coverage;
 pub mod error;
 pub mod explore;
 pub mod geom;
+pub mod mapserver;
 pub mod nbv;
 pub mod plot;
 pub mod qualmap;

@@ -1,6 +1,7 @@
 //! Integration tests of `eval` (one binary; one submodule per area).
 
 mod explore;
+mod mapserver;
 mod record;
 mod sim;
 mod tfg_office;
