@@ -32,6 +32,13 @@ enum Command {
     Propagate(cli::propagate::Args),
     /// Plan a path with the PRM on a world's true obstacles.
     Plan(cli::plan::Args),
+    /// Write maps and data sets in other tools' formats (map_server, MRCLAM).
+    Export {
+        #[command(subcommand)]
+        cmd: cli::export::Cmd,
+    },
+    /// The seed's MRCLAM table: per-triplet estimation on an MRCLAM-format data set.
+    Mrclam(cli::mrclam::Args),
     /// Benchmarks and paper-table reproductions.
     Bench {
         #[command(subcommand)]
@@ -75,6 +82,8 @@ fn main() {
         Command::Triplet { cmd } => cli::triplet::run(cmd),
         Command::Propagate(a) => cli::propagate::run(a),
         Command::Plan(a) => cli::plan::run(a),
+        Command::Export { cmd } => cli::export::run(cmd),
+        Command::Mrclam(a) => cli::mrclam::run(a),
         Command::Bench { cmd } => match cmd {
             BenchCmd::Triplet(a) => cli::bench_triplet::run(a),
             BenchCmd::Propagation(a) => cli::bench_propagation::run(a),

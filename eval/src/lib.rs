@@ -48,6 +48,7 @@ pub mod error;
 pub mod explore;
 pub mod geom;
 pub mod mapserver;
+pub mod mrclam;
 pub mod nbv;
 pub mod plot;
 pub mod qualmap;

@@ -14,9 +14,12 @@ pub mod bench_triplet;
 pub mod compose;
 pub mod edc;
 pub mod explore;
+pub mod export;
+pub mod mrclam;
 pub mod plan;
 pub mod propagate;
 pub mod triplet;
+pub mod world_arg;
 
 /// A command's failure, carrying the exit status the contract gives it.
 #[derive(Debug)]

@@ -1,4 +1,5 @@
 //! `qexplore plan`: a collision-free path on a world's true obstacles (see INTERFACE.md).
+//! The world may be a ROS map_server map (`--world map.yaml`, see [`super::world_arg`]).
 //!
 //! Builds a PRM (`topo_graph::prm`) over the world's bounds, with the polygons, the
 //! landmark cylinders and the walls as obstacles and the robot disc's radius checked
@@ -12,15 +13,16 @@ use topo_graph::collision::{DiscChecker, Point, ValidityChecker};
 use topo_graph::error::TopoError;
 use topo_graph::prm::{Prm, PrmParams};
 
+use super::world_arg::WorldArgs;
 use super::{CliError, CliResult, emit_json};
 
 /// Arguments of `qexplore plan`.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// World file (JSON, INTERFACE.md format) or a built-in world name
-    /// (arena, office, field). Default: the built-in default world.
-    #[arg(long)]
-    pub world: Option<String>,
+    /// `--world` (JSON world, built-in name or map_server YAML), `--landmarks`, `--start`
+    /// (with a map_server map and no `--start`, the start is `--from`).
+    #[command(flatten)]
+    pub world: WorldArgs,
     /// Start position `X,Y` (metres).
     #[arg(long, allow_hyphen_values = true)]
     pub from: String,
@@ -73,12 +75,11 @@ fn parse_xy(opt: &str, text: &str) -> Result<Point, CliError> {
 pub fn run(args: Args) -> CliResult {
     let from = parse_xy("from", &args.from)?;
     let to = parse_xy("to", &args.to)?;
-    let world = match &args.world {
-        Some(w) => {
-            eval::world::World::load(w).map_err(|e| CliError::bad(format!("--world: {e}")))?
-        }
-        None => eval::world::World::default_world(),
-    };
+    let world = args.world.load_with_default_start(Some(eval::world::Pose {
+        x: from.x,
+        y: from.y,
+        theta: 0.0,
+    }))?;
     let obstacles = world
         .obstacle_set(true)
         .map_err(|e| CliError::bad(format!("--world: {e}")))?;
