@@ -2,6 +2,8 @@
 
 mod cli_compose;
 mod cli_explore;
+mod cli_map;
+mod cli_mrclam;
 mod cli_plan;
 mod cli_planner;
 mod cli_qmap;

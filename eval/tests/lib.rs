@@ -2,6 +2,7 @@
 
 mod explore;
 mod mapserver;
+mod mrclam;
 mod record;
 mod sim;
 mod tfg_office;
