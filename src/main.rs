@@ -37,6 +37,13 @@ enum Command {
         #[command(subcommand)]
         cmd: cli::worlds::Cmd,
     },
+    /// Write maps and data sets in other tools' formats (map_server, MRCLAM).
+    Export {
+        #[command(subcommand)]
+        cmd: cli::export::Cmd,
+    },
+    /// The seed's MRCLAM table: per-triplet estimation on an MRCLAM-format data set.
+    Mrclam(cli::mrclam::Args),
     /// Benchmarks and paper-table reproductions.
     Bench {
         #[command(subcommand)]
@@ -81,6 +88,8 @@ fn main() {
         Command::Propagate(a) => cli::propagate::run(a),
         Command::Plan(a) => cli::plan::run(a),
         Command::Worlds { cmd } => cli::worlds::run(cmd),
+        Command::Export { cmd } => cli::export::run(cmd),
+        Command::Mrclam(a) => cli::mrclam::run(a),
         Command::Bench { cmd } => match cmd {
             BenchCmd::Triplet(a) => cli::bench_triplet::run(a),
             BenchCmd::Propagation(a) => cli::bench_propagation::run(a),

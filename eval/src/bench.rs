@@ -37,6 +37,10 @@ pub struct BenchRun {
     pub landmarks_observed: usize,
     /// Landmarks in the world.
     pub landmarks_total: usize,
+    /// Landmarks some reachable pose sees (`reach::reachable_landmarks`, 0.1 m grid).
+    pub landmarks_reachable: usize,
+    /// Of those, the fraction seen (1 when none is reachable).
+    pub reachable_seen_fraction: f64,
     /// Canonical triplets observed.
     pub triplets_observed: usize,
     /// Canonical triplets with any estimate.
@@ -68,6 +72,12 @@ impl BenchRun {
     pub fn from_record(world: &World, rec: &RunRecord) -> BenchRun {
         let traj = rec.trajectory_poses();
         let f = &rec.final_score;
+        let reachable =
+            crate::reach::reachable_landmarks(world, world.robot.radius, 0.1).unwrap_or_default();
+        let seen_reachable = reachable
+            .iter()
+            .filter(|id| rec.landmarks_observed.contains(id))
+            .count();
         let mut curve: Vec<(f64, f64, f64)> = rec
             .steps
             .iter()
@@ -83,6 +93,12 @@ impl BenchRun {
             audited_collisions: audit_collisions(world, &traj).len(),
             landmarks_observed: rec.landmarks_observed.len(),
             landmarks_total: world.landmarks.len(),
+            landmarks_reachable: reachable.len(),
+            reachable_seen_fraction: if reachable.is_empty() {
+                1.0
+            } else {
+                seen_reachable as f64 / reachable.len() as f64
+            },
             triplets_observed: f.triplets_observed,
             triplets_estimated: f.triplets_estimated,
             triplets_total: f.triplets_total,

@@ -50,6 +50,8 @@ pub mod bench;
 pub mod error;
 pub mod explore;
 pub mod geom;
+pub mod mapserver;
+pub mod mrclam;
 pub mod plot;
 pub mod reach;
 pub mod record;

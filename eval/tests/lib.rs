@@ -1,6 +1,8 @@
 //! Integration tests of `eval` (one binary; one submodule per area).
 
 mod explore;
+mod mapserver;
+mod mrclam;
 mod record;
 mod sim;
 mod tfg_office;

@@ -9,7 +9,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use super::{CliError, CliResult, emit_json, parse_json, read_file};
-use eval::explore::{ExploreParams, PolicyKind, Progress, run_exploration};
+use eval::explore::{ExploreParams, PolicyKind, Progress, RobotMap, explore_with_map};
+use eval::mapserver::OccupancyRaster;
 use eval::plot::{MapPlot, landmark_knowledge, map_png, map_svg};
 use eval::record::RunRecord;
 use eval::world::World;
@@ -17,10 +18,11 @@ use eval::world::World;
 /// Arguments of this subcommand.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// World file, or the name of a built-in world (arena, office, field).
-    /// Default: the built-in default world.
-    #[arg(long)]
-    pub world: Option<String>,
+    /// `--world`: a world file (JSON), a built-in world (arena, office, field), a
+    /// generated world `gen:KIND:SEED[:SIZE]` or a ROS map_server map (`.yaml`, with
+    /// `--landmarks FILE` and `--start X,Y,THETA`). Default: the built-in default world.
+    #[command(flatten)]
+    pub world: super::world_arg::WorldArgs,
     /// Exploration policy.
     #[arg(long, default_value = "nbv")]
     pub policy: String,
@@ -196,9 +198,20 @@ pub fn summary(rec: &RunRecord, n_landmarks: usize, out: &Path) -> String {
     )
 }
 
+/// The robot's own map as a map_server raster at 0.05 m: free where scanned, occupied
+/// on the extracted surfaces, unknown elsewhere; the landmark cylinders at their
+/// estimates are left free so a reload with `--landmarks` can place them.
+pub fn robot_raster(map: &RobotMap) -> Result<OccupancyRaster, CliError> {
+    let mut r =
+        OccupancyRaster::from_robot_map(map.bounds, 0.05, &map.free_cells, map.cell, &map.segments)
+            .map_err(|e| CliError::Internal(anyhow::anyhow!("robot map: {e}")))?;
+    r.clear_discs(&map.landmarks, 0.05);
+    Ok(r)
+}
+
 /// Run the subcommand.
 pub fn run(args: Args) -> CliResult {
-    let world = load_world(args.world.as_deref())?;
+    let world = args.world.load()?;
     let policy = parse_policy(&args.policy)?;
     let mut params = load_params(args.params.as_deref())?;
     if let Some(m) = args.max_steps {
@@ -237,19 +250,28 @@ pub fn run(args: Args) -> CliResult {
             p.t, p.path_length, p.landmarks_observed, p.mean_isc
         ));
     };
-    let result = run_exploration(&world, policy, args.seed, &params, &mut on_progress);
+    let result = explore_with_map(
+        &world,
+        policy.build(&params.core),
+        args.seed,
+        &params,
+        &mut on_progress,
+    );
     bar.finish_and_clear();
-    let mut rec = result.map_err(|e| CliError::Internal(anyhow::anyhow!("{e}")))?;
+    let (mut rec, robot_map) = result.map_err(|e| CliError::Internal(anyhow::anyhow!("{e}")))?;
     rec.elapsed_ms = started.elapsed().as_secs_f64() * 1000.0;
 
     let (svg, png) = render_maps(&world, &rec, &args.out)?;
     let json = serde_json::to_vec_pretty(&rec).map_err(|e| CliError::Internal(e.into()))?;
+    let raster = robot_raster(&robot_map)?;
     write_outputs(
         &args.out,
         &[
             ("run.json", json),
             ("map.svg", svg.into_bytes()),
             ("map.png", png),
+            ("map.yaml", raster.to_yaml("map.pgm").into_bytes()),
+            ("map.pgm", raster.to_pgm()),
         ],
     )?;
     eprint!("{}", summary(&rec, world.landmarks.len(), &args.out));
