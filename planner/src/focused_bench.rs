@@ -210,3 +210,41 @@ pub fn collision_calibration(
         half_plane: table(&acc[1]),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::focused::{
+        RelaxationSettings, brute_force_select, relaxation_bound, solve_relaxation,
+    };
+    use rand::rngs::ChaCha8Rng;
+
+    #[test]
+    fn block_split_matches_dense_log_det() {
+        let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(3);
+        let mut p = random_bearing_instance(&mut rng, 3, 12, 4, 0.5, 0.02);
+        let w: Vec<f64> = (0..12).map(|i| (i as f64 * 0.37).fract()).collect();
+        let r = solve_relaxation(&p, &RelaxationSettings::default(), Some(&w)).unwrap();
+        assert!(
+            (r.solver_value - p.log_det(&w)).abs() < 1e-4,
+            "{} vs {} ({})",
+            r.solver_value,
+            p.log_det(&w),
+            r.status
+        );
+        // Couple everything through the prior: one block.
+        p.prior[(0, 5)] = 0.1;
+        p.prior[(5, 0)] = 0.1;
+        let r = solve_relaxation(&p, &RelaxationSettings::default(), Some(&w)).unwrap();
+        assert!(
+            (r.solver_value - p.log_det(&w)).abs() < 1e-4,
+            "{} vs {} ({})",
+            r.solver_value,
+            p.log_det(&w),
+            r.status
+        );
+        let rb = relaxation_bound(&p, &RelaxationSettings::default()).unwrap();
+        let bf = brute_force_select(&p, 10_000).unwrap().unwrap();
+        assert!(bf.log_det <= rb.bound + 1e-9);
+    }
+}
