@@ -176,6 +176,61 @@ pub fn median(v: &[f64]) -> Option<f64> {
     })
 }
 
+/// A run of the bench that failed, and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BenchFailure {
+    /// World name.
+    pub world: String,
+    /// Policy name.
+    pub policy: String,
+    /// Seed.
+    pub seed: u64,
+    /// The error.
+    pub error: String,
+}
+
+/// Run every `(world, policy, seed)` in parallel, keeping going past a failed run: the
+/// finished runs and the failures, each in a deterministic order (world, policy, seed as
+/// given).
+pub fn run_bench_all(
+    worlds: &[World],
+    policies: &[PolicyKind],
+    seeds: &[u64],
+    params: &ExploreParams,
+) -> (Vec<BenchRun>, Vec<BenchFailure>) {
+    let mut jobs = Vec::new();
+    for (wi, _) in worlds.iter().enumerate() {
+        for &p in policies {
+            for &s in seeds {
+                jobs.push((wi, p, s));
+            }
+        }
+    }
+    let results: Vec<Result<BenchRun, BenchFailure>> = jobs
+        .par_iter()
+        .map(|&(wi, p, s)| {
+            let w = &worlds[wi];
+            run_exploration(w, p, s, params, &mut |_| {})
+                .map(|rec| BenchRun::from_record(w, &rec))
+                .map_err(|e| BenchFailure {
+                    world: w.name.clone(),
+                    policy: p.name().to_string(),
+                    seed: s,
+                    error: e.to_string(),
+                })
+        })
+        .collect();
+    let mut runs = Vec::new();
+    let mut failures = Vec::new();
+    for r in results {
+        match r {
+            Ok(b) => runs.push(b),
+            Err(f) => failures.push(f),
+        }
+    }
+    (runs, failures)
+}
+
 /// Run every `(world, policy, seed)` in parallel. Results in a deterministic order
 /// (world, policy, seed as given). The first failing run's error is returned.
 pub fn run_bench(

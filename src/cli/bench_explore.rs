@@ -10,7 +10,9 @@ use std::time::Instant;
 
 use super::explore::{load_params, load_world, parse_policy, prepare_out_dir, write_outputs};
 use super::{CliError, CliResult, emit_json};
-use eval::bench::{BenchRun, isc_ratio_at_equal_length, mean_curves, median, run_bench};
+use eval::bench::{
+    BenchFailure, BenchRun, isc_ratio_at_equal_length, mean_curves, median, run_bench_all,
+};
 use eval::explore::PolicyKind;
 use eval::plot::bench_svg;
 use eval::world::World;
@@ -96,6 +98,7 @@ struct Output {
     nbv_vs_frontier_median_ratio: Option<f64>,
     planning_median_ms_all_nbv: Option<f64>,
     runs: Vec<BenchRun>,
+    failures: Vec<BenchFailure>,
     machine: String,
     elapsed_ms: f64,
 }
@@ -213,8 +216,9 @@ pub fn run(args: Args) -> CliResult {
     prepare_out_dir(&args.out)?;
     let seeds: Vec<u64> = (0..args.seeds).collect();
     let started = Instant::now();
-    let runs = run_bench(&worlds, &policies, &seeds, &params)
-        .map_err(|e| CliError::Internal(anyhow::anyhow!("{e}")))?;
+    // A failed run is reported (and makes the command exit 1 at the end), not a reason
+    // to throw away the others.
+    let (runs, failures) = run_bench_all(&worlds, &policies, &seeds, &params);
 
     let mut groups = Vec::new();
     for p in &policies {
@@ -290,6 +294,12 @@ pub fn run(args: Args) -> CliResult {
         .collect();
 
     let mut table = String::new();
+    for f in &failures {
+        table.push_str(&format!(
+            "FAILED: {} / {} / seed {}: {}\n",
+            f.world, f.policy, f.seed, f.error
+        ));
+    }
     table.push_str(&format!(
         "qexplore bench explore — {} world(s) × {} seed(s), machine: {}\n\n",
         worlds.len(),
@@ -354,6 +364,7 @@ pub fn run(args: Args) -> CliResult {
         nbv_vs_frontier: ratios,
         planning_median_ms_all_nbv: median(&nbv_planning),
         runs,
+        failures: failures.clone(),
         machine: machine(),
         elapsed_ms: started.elapsed().as_secs_f64() * 1000.0,
     };
@@ -367,5 +378,16 @@ pub fn run(args: Args) -> CliResult {
         ],
     )?;
     eprint!("{table}");
-    emit_json(&out)
+    emit_json(&out)?;
+    if let Some(f) = failures.first() {
+        return Err(CliError::Internal(anyhow::anyhow!(
+            "{} run(s) failed; first: {} / {} / seed {}: {}",
+            failures.len(),
+            f.world,
+            f.policy,
+            f.seed,
+            f.error
+        )));
+    }
+    Ok(())
 }

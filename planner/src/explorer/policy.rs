@@ -451,7 +451,13 @@ impl NbvPolicy {
         };
         let d = match decide(&pc, ctx.prm, &params) {
             Ok(d) => d,
-            Err(PlannerError::NothingToExplore) | Err(PlannerError::NoCandidate(_)) => {
+            // Nothing to score, or the roadmap cannot take the robot's start this time
+            // (the frontier fallback plans on the clearance grid instead).
+            Err(PlannerError::NothingToExplore)
+            | Err(PlannerError::NoCandidate(_))
+            | Err(PlannerError::Topo(
+                topo_graph::TopoError::NoPath { .. } | topo_graph::TopoError::StartInvalid { .. },
+            )) => {
                 return Ok(None);
             }
             Err(e) => return Err(e),
