@@ -94,6 +94,7 @@ pub mod edc;
 pub mod error;
 pub mod estimate;
 pub mod geometry;
+pub mod gold;
 pub mod graph;
 pub mod metrics;
 pub mod perm;

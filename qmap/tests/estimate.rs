@@ -252,11 +252,12 @@ fn full_noiseless_is_near_one_hot_on_truth() {
     assert!(rate >= 0.9, "rate {rate}");
 }
 
-/// With noise the full method is a calibrated posterior and the fast one an overconfident
-/// point estimate: full's mean log score (ln P(truth)) is clearly higher, and when full
-/// says p ≥ 0.6 it is right about as often as it says.
+/// With noise the full method and the fast one are calibrated posteriors, and the seed's
+/// fast method (measured azimuths and headings taken as exact: point masses) is not: its
+/// mean log score (ln P(truth)) is far lower. When full or fast says p ≥ 0.6 it is right
+/// about as often as it says.
 #[test]
-fn full_is_better_calibrated_than_fast() {
+fn full_and_fast_are_calibrated_seed_fast_is_not() {
     let cfg = BenchConfig {
         trials: 80,
         methods: vec![Method::Full, Method::Fast],
@@ -264,23 +265,32 @@ fn full_is_better_calibrated_than_fast() {
     };
     let rows = qmap::estimate::run_bench(&cfg).unwrap();
     let (full, fast) = (&rows[0].1, &rows[1].1);
+    let mut seed = cfg.clone();
+    seed.methods = vec![Method::Fast];
+    seed.params.fast.laplace = false;
+    seed.params.fast.soft_chain = false;
+    seed.params.fast.sigma_scale = 0.4;
+    let old = &qmap::estimate::run_bench(&seed).unwrap()[0].1;
     eprintln!(
-        "log score full {} fast {}; brier full {} fast {}",
-        full.log_score, fast.log_score, full.brier, fast.brier
+        "log score full {} fast {} seed fast {}; brier full {} fast {} seed fast {}",
+        full.log_score, fast.log_score, old.log_score, full.brier, fast.brier, old.brier
     );
-    assert!(full.log_score > fast.log_score + 0.5);
-    assert!(full.brier < fast.brier);
-    // pooled reliability of the bins from 0.6 up
-    let (mut p, mut f, mut n) = (0.0, 0.0, 0.0);
-    for r in &full.reliability[3..] {
-        if r[2] > 0.0 {
-            p += r[0] * r[2];
-            f += r[1] * r[2];
-            n += r[2];
+    assert!(full.log_score > fast.log_score);
+    assert!(fast.log_score > old.log_score + 0.5);
+    assert!(fast.brier < old.brier);
+    for (name, m) in [("full", full), ("fast", fast)] {
+        // pooled reliability of the bins from 0.6 up
+        let (mut p, mut f, mut n) = (0.0, 0.0, 0.0);
+        for r in &m.reliability[3..] {
+            if r[2] > 0.0 {
+                p += r[0] * r[2];
+                f += r[1] * r[2];
+                n += r[2];
+            }
         }
+        assert!(n >= 20.0, "{name}: too few confident pairs: {n}");
+        let (p, f) = (p / n, f / n);
+        eprintln!("{name} confident bins: mean p {p}, frequency {f}");
+        assert!((p - f).abs() < 0.15, "{name}: mean p {p} vs frequency {f}");
     }
-    assert!(n >= 20.0, "too few confident pairs: {n}");
-    let (p, f) = (p / n, f / n);
-    eprintln!("full confident bins: mean p {p}, frequency {f}");
-    assert!((p - f).abs() < 0.15, "mean p {p} vs frequency {f}");
 }

@@ -1,7 +1,10 @@
 //! `qexplore bench triplet`: the seed's single-triplet experiment (see INTERFACE.md).
 
 use super::{CliError, CliResult, emit_json, parse_json, read_file};
-use qmap::estimate::{BenchConfig, EstimatorParams, Method, MethodSummary, run_bench};
+use qmap::estimate::{
+    BenchConfig, EstimatorParams, GoldSummary, Method, MethodSummary, run_bench_report,
+};
+use qmap::gold::GoldParams;
 use std::collections::BTreeMap;
 
 /// Arguments of `qexplore bench triplet`.
@@ -29,6 +32,16 @@ pub struct Args {
     /// fields keep their defaults).
     #[arg(long)]
     params: Option<std::path::PathBuf>,
+    /// Also score the exact posterior (`qmap::gold`) on the first N trials (3 views only;
+    /// about 1 s per trial and thread at the default draws). 0: no `gold` row.
+    #[arg(long, default_value_t = 0)]
+    gold_trials: usize,
+    /// Pushforward draws per trial of the exact posterior.
+    #[arg(long, default_value_t = GoldParams::default().draws)]
+    gold_draws: usize,
+    /// Grid points on the first locus of the exact posterior's root search.
+    #[arg(long, default_value_t = GoldParams::default().grid)]
+    gold_grid: usize,
 }
 
 #[derive(serde::Serialize)]
@@ -40,6 +53,9 @@ struct Output {
     seed: u64,
     #[serde(flatten)]
     methods: BTreeMap<&'static str, MethodSummary>,
+    /// The exact posterior on the first `gold.trials` trials.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    gold: Option<GoldSummary>,
 }
 
 /// Run the subcommand.
@@ -70,7 +86,27 @@ pub fn run(args: Args) -> CliResult {
     params
         .validate()
         .map_err(|e| CliError::bad(format!("--params: {e}")))?;
+    if args.gold_trials > args.trials {
+        return Err(CliError::bad(format!(
+            "--gold-trials ({}) must be at most --trials ({})",
+            args.gold_trials, args.trials
+        )));
+    }
+    if args.gold_trials > 0 && args.views != 3 {
+        return Err(CliError::bad("--gold-trials needs --views 3"));
+    }
+    let region = BenchConfig::default().region;
+    let gold = GoldParams {
+        draws: args.gold_draws,
+        grid: args.gold_grid,
+        scene_box: [region[1] - region[0], region[3] - region[2]],
+        ..GoldParams::default()
+    };
+    gold.validate()
+        .map_err(|e| CliError::bad(format!("--gold-draws / --gold-grid: {e}")))?;
     let cfg = BenchConfig {
+        gold_trials: args.gold_trials,
+        gold,
         params,
         trials: args.trials,
         views: args.views,
@@ -80,13 +116,18 @@ pub fn run(args: Args) -> CliResult {
         methods,
         ..BenchConfig::default()
     };
-    let rows = run_bench(&cfg).map_err(|e| CliError::bad(e.to_string()))?;
+    let report = run_bench_report(&cfg).map_err(|e| CliError::bad(e.to_string()))?;
     emit_json(&Output {
         trials: cfg.trials,
         views: cfg.views,
         noise_deg: cfg.noise_deg,
         heading_noise_deg: cfg.heading_noise_deg,
         seed: cfg.seed,
-        methods: rows.into_iter().map(|(m, s)| (m.name(), s)).collect(),
+        methods: report
+            .methods
+            .into_iter()
+            .map(|(m, s)| (m.name(), s))
+            .collect(),
+        gold: report.gold,
     })
 }

@@ -82,6 +82,9 @@ impl TripletEstimator {
             distribution: d,
             camera_states: bv.iter().map(|(_, c)| c.clone()).collect(),
             hypotheses: bv.len() * self.params.baseline.samples,
+            views_used: (0..bv.len()).collect(),
+            widened: false,
+            fallback: None,
         })
     }
 }

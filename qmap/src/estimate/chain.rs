@@ -59,21 +59,23 @@ impl Draw {
 }
 
 /// Re-chain one hypothesis from the first view; writes `meas.len()` poses to `out`.
-pub(super) fn chain(
-    meas: &[Meas],
-    u: f64,
-    branch: u64,
-    min_gamma: f64,
-    out: &mut Vec<Pose>,
-) -> bool {
+pub(super) fn chain(meas: &[Meas], u: f64, branch: u64, geo: &Geo, out: &mut Vec<Pose>) -> bool {
     out.clear();
+    let min_gamma = geo.min_gamma;
     let Some(mut pose) = first_pose(&meas[0], u, min_gamma) else {
         return false;
     };
     out.push(pose);
     let mut buf = [pose; 2];
     for i in 1..meas.len() {
-        let n = next_poses(&pose, meas[i - 1].psi, &meas[i], min_gamma, &mut buf);
+        let n = next_poses(
+            &pose,
+            meas[i - 1].psi,
+            &meas[i],
+            min_gamma,
+            geo.soft,
+            &mut buf,
+        );
         let k = ((branch >> (i - 1)) & 1) as usize;
         if k >= n {
             return false;
@@ -120,7 +122,7 @@ pub(super) fn refine_and_prune(d: &mut Draw, cfg: &ChainCfg, geo: &Geo) {
                 let w = h.width / p.refine_factor as f64;
                 for j in 0..p.refine_factor {
                     let u = h.u - 0.5 * h.width + (j as f64 + 0.5) * w;
-                    if chain(&d.meas, u, h.branch, geo.min_gamma, &mut buf) {
+                    if chain(&d.meas, u, h.branch, geo, &mut buf) {
                         let fit = fit_c(&buf, &d.meas, geo, cfg.inv2s2);
                         hyps.push(Hyp {
                             u,
@@ -221,11 +223,12 @@ pub(super) fn extend_draw(d: &mut Draw, m: Meas, cfg: &ChainCfg, geo: &Geo, offs
             p: [0.0; 2],
             th: 0.0,
             lj: 0.0,
+            pen: 0.0,
         }; 2];
         let mut row: Vec<Pose> = Vec::with_capacity(n);
         for (i, h) in d.hyps.iter().enumerate() {
             let prev = &d.poses[i * n0..(i + 1) * n0];
-            let k = next_poses(&prev[n0 - 1], psi, &m, geo.min_gamma, &mut buf);
+            let k = next_poses(&prev[n0 - 1], psi, &m, geo.min_gamma, geo.soft, &mut buf);
             for (r, np) in buf.iter().take(k).enumerate() {
                 row.clear();
                 row.extend_from_slice(prev);

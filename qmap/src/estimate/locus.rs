@@ -18,6 +18,9 @@ pub(super) struct Pose {
     pub(super) th: f64,
     /// Log of the area Jacobian of this pose's step (uniform prior on positions).
     pub(super) lj: f64,
+    /// Log-likelihood penalty of a soft step (the heading residual of a pose reached by
+    /// the nearest approach instead of an exact intersection); 0 otherwise.
+    pub(super) pen: f64,
 }
 
 /// Possibly perturbed measurements of one view used by one chain.
@@ -52,6 +55,7 @@ pub(super) fn first_pose(m: &Meas, u: f64, min_gamma: f64) -> Option<Pose> {
         p,
         th,
         lj,
+        pen: 0.0,
     })
 }
 
@@ -65,11 +69,17 @@ pub(super) fn dot(a: [f64; 2], b: [f64; 2]) -> f64 {
 
 /// Poses on the locus of `m` along the ray from `prev` at heading `psi` (camera frame),
 /// sorted by distance. Returns the number found (0..=2).
+///
+/// With `soft` > 0 a ray that misses the locus still continues: to the point of the arc
+/// whose direction from `prev` is nearest the ray's (a tangent point of the locus circle),
+/// with the penalty −e²·`soft` for the heading residual e (`soft` = 1/2σψ²). The chain
+/// then passes folds continuously (two intersections merge into the tangent point).
 pub(super) fn next_poses(
     prev: &Pose,
     psi: f64,
     m: &Meas,
     min_gamma: f64,
+    soft: f64,
     out: &mut [Pose; 2],
 ) -> usize {
     let g = gamma_of(m, min_gamma);
@@ -121,11 +131,62 @@ pub(super) fn next_poses(
         let dtdg = (f_g / f_t).abs().min(JAC_CAP * (1.0 + t));
         let lj = (t * dtdg).max(1e-300).ln();
         if p[0].is_finite() && p[1].is_finite() && th.is_finite() && lj.is_finite() {
-            out[n] = Pose { p, th, lj };
+            out[n] = Pose {
+                p,
+                th,
+                lj,
+                pen: 0.0,
+            };
             n += 1;
         }
     }
+    if n == 0
+        && soft > 0.0
+        && let Some(p) = nearest_on_locus(prev, dir, g, m, soft)
+    {
+        out[0] = p;
+        n = 1;
+    }
     n
+}
+
+/// The soft step of [`next_poses`]: the tangent point T of the locus circle of inscribed
+/// angle `g` seen from `prev` whose direction is nearest `dir`, on the arc (the side of
+/// AB given by the sign of `g`) and less than 90° off the ray. O(1).
+fn nearest_on_locus(prev: &Pose, dir: f64, g: f64, m: &Meas, soft: f64) -> Option<Pose> {
+    let (sg, ag) = (g.signum(), g.abs());
+    let r = 0.5 / ag.sin();
+    let c = [-sg * ag.cos() * r, 0.5];
+    let v = [prev.p[0] - c[0], prev.p[1] - c[1]];
+    let dist = v[0].hypot(v[1]);
+    if !(dist > r) {
+        return None;
+    }
+    let beta = v[1].atan2(v[0]);
+    let delta = (r / dist).acos();
+    let mut best: Option<(f64, [f64; 2])> = None;
+    for a in [beta + delta, beta - delta] {
+        let t = [c[0] + r * a.cos(), c[1] + r * a.sin()];
+        let side = cross([-t[0], -t[1]], [-t[0], 1.0 - t[1]]);
+        if side * sg <= 0.0 {
+            continue;
+        }
+        let e = wrap_angle((t[1] - prev.p[1]).atan2(t[0] - prev.p[0]) - dir);
+        if e.abs() < 0.5 * PI && best.is_none_or(|(b, _)| e.abs() < b.abs()) {
+            best = Some((e, t));
+        }
+    }
+    let (e, p) = best?;
+    let t = (p[0] - prev.p[0]).hypot(p[1] - prev.p[1]);
+    let th = (-p[1]).atan2(-p[0]) - m.a;
+    // the area Jacobian at a tangency is the cap of the exact steps
+    let lj = (t * JAC_CAP * (1.0 + t)).max(1e-300).ln();
+    (p[0].is_finite() && p[1].is_finite() && th.is_finite() && lj.is_finite()).then_some(Pose {
+        p,
+        th,
+        lj,
+        pen: -e * e * soft,
+    })
 }
 
 /// Least-squares C from the rays of `poses` (bearings in `meas`).
@@ -151,6 +212,10 @@ pub(super) struct Geo {
     /// Weight a triangulated C by its Laplace evidence (volume and prior) rather than by
     /// the peak likelihood.
     pub(super) c_laplace: bool,
+    /// 1/2σψ² of the soft chain steps of [`next_poses`] (0: exact intersections only).
+    pub(super) soft: f64,
+    /// Iterations of the range-reweighted least-squares fit of C (≥ 1).
+    pub(super) c_fit_iterations: usize,
 }
 
 impl Geo {
@@ -161,6 +226,7 @@ impl Geo {
         if self.area_prior {
             l += poses.iter().map(|p| p.lj).sum::<f64>();
         }
+        l += poses.iter().map(|p| p.pen).sum::<f64>();
         if self.pos_r > 0.0 {
             l += poses.iter().map(|p| self.lpos(p.p)).sum::<f64>();
         }
@@ -253,15 +319,19 @@ pub(super) fn fit_c(poses: &[Pose], meas: &[Meas], geo: &Geo, inv2s2: f64) -> CF
     if poses.len() < 2 {
         return ray_fit();
     }
+    // the rays' normals, once (at most MAX_VIEWS poses)
+    let mut normals = [[0.0; 2]; super::MAX_VIEWS];
+    for ((q, me), nr) in poses.iter().zip(meas).zip(normals.iter_mut()) {
+        let w = q.th + me.c;
+        *nr = [-w.sin(), w.cos()];
+    }
     let mut c = [0.0; 2];
     let mut m = [0.0; 3];
-    for iter in 0..3 {
+    for iter in 0..geo.c_fit_iterations {
         m = [0.0; 3];
         let mut v = [0.0; 2];
         let mut mu = [0.0; 3];
-        for (q, me) in poses.iter().zip(meas) {
-            let w = q.th + me.c;
-            let n = [-w.sin(), w.cos()];
+        for (q, &n) in poses.iter().zip(&normals) {
             let wt = if iter == 0 {
                 1.0
             } else {

@@ -110,11 +110,15 @@ use std::f64::consts::PI;
 mod baseline;
 mod bench;
 mod chain;
+mod laplace;
 mod locus;
 mod params;
 mod tree;
 
-pub use bench::{BenchConfig, MethodSummary, bench_scenario, quartiles, run_bench};
+pub use bench::{
+    BenchConfig, BenchReport, GoldComparison, GoldSummary, MethodSummary, bench_scenario,
+    bench_views, quartiles, run_bench, run_bench_report,
+};
 pub use params::{
     BaselineParams, ChainParams, EstimatorParams, FastParams, FullParams, FullSampler,
     GeometryParams, SeedTreeParams,
@@ -250,6 +254,27 @@ pub struct Estimate {
     /// Hypotheses (cells × branches, over all draws) behind the estimate; for the
     /// baseline, samples over all views.
     pub hypotheses: usize,
+    /// Indices of the views the distribution rests on (all views added, unless a
+    /// fallback had to leave some out).
+    pub views_used: Vec<usize>,
+    /// Whether the tolerances had to be widened to explain the views.
+    pub widened: bool,
+    /// The fallback taken, if the method could not explain the views as given.
+    pub fallback: Option<Fallback>,
+}
+
+/// How an estimate departs from its method's plain answer (see the module docs,
+/// "Fallbacks"): the most severe step taken.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Fallback {
+    /// Every view is used, with widened tolerances.
+    Widened,
+    /// Some views could not be explained together; the estimate rests on
+    /// [`Estimate::views_used`].
+    FewerViews,
+    /// No view could be used: the prior distribution of C's state.
+    Prior,
 }
 
 impl Estimate {
@@ -270,6 +295,9 @@ impl Estimate {
             .map_err(|_| QmapError::Degenerate(format!("no camera {what} carries mass")))?;
         Ok(Estimate {
             map_state: distribution.argmax(),
+            views_used: (0..cams.len()).collect(),
+            widened: false,
+            fallback: None,
             distribution,
             camera_states,
             hypotheses,
@@ -328,6 +356,9 @@ impl TripletEstimator {
                 map_state: Dist::uniform().argmax(),
                 camera_states: Vec::new(),
                 hypotheses: 0,
+                views_used: Vec::new(),
+                widened: false,
+                fallback: None,
             },
         })
     }
@@ -381,9 +412,22 @@ impl TripletEstimator {
             ),
             _ => (0.0, false),
         };
+        let soft = if self.method == Method::Fast && self.params.fast.soft_chain {
+            0.5 / self.sig_hd().powi(2)
+        } else {
+            0.0
+        };
+        // the fast method's cells are refined by their Laplace step: one reweighting
+        let c_fit_iterations = if self.method == Method::Fast && self.params.fast.laplace {
+            2
+        } else {
+            3
+        };
         Geo {
             pos_r,
             c_laplace,
+            soft,
+            c_fit_iterations,
             min_gamma: g.min_gamma,
             min_sin2: g.min_ray_angle_deg.to_radians().sin().powi(2),
             c_prior_radius: g.c_prior_radius,
@@ -462,6 +506,11 @@ impl TripletEstimator {
                     && (fp.scene_box.is_some() || fp.c_importance)
                 {
                     self.weighted_estimate(&draws, idx + 1, fp.scene_box, &mut rng)?
+                } else if self.method == Method::Fast && idx >= 2 && self.params.fast.laplace {
+                    match self.laplace_estimate(&draws, idx + 1, &mut rng) {
+                        Ok(e) => e,
+                        Err(_) => self.chain_estimate(&draws, idx + 1, &mut rng)?,
+                    }
                 } else {
                     self.chain_estimate(&draws, idx + 1, &mut rng)?
                 };

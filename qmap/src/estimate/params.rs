@@ -171,25 +171,48 @@ impl Default for FullParams {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct FastParams {
-    /// Residual tolerance width = `sigma_scale`·√(σφ² + σψ²) (floored by `min_sigma_deg`).
+    /// Residual tolerance width of the chain = `sigma_scale`·√(σφ² + σψ²) (floored by
+    /// `min_sigma_deg`).
     pub sigma_scale: f64,
     /// The α-quadrature chain.
     pub chain: ChainParams,
+    /// Soft chain steps: a motion ray that misses the next locus continues to the locus
+    /// point nearest its direction, penalised by the Gaussian likelihood of the heading
+    /// residual (σψ), instead of ending the hypothesis. Off: exact intersections only.
+    pub soft_chain: bool,
+    /// From the third view on, weight every chain cell by the Laplace approximation of the
+    /// joint model across the chain (every measurement's noise propagated; the scene
+    /// prior) and spread its C by that Gaussian, instead of the tolerance weights and
+    /// point masses of the seed's fast method (off).
+    pub laplace: bool,
+    /// Ridge added to the whitened information of every cell (keeps it invertible on
+    /// degenerate geometry).
+    pub laplace_ridge: f64,
+    /// Draws of C per cell.
+    pub c_samples: usize,
+    /// Scene prior of the cells' masses (see [`FullParams::scene_box`]); `None`: a flat
+    /// prior on positions.
+    pub scene_box: Option<[f64; 2]>,
 }
 
 impl Default for FastParams {
     fn default() -> Self {
         FastParams {
-            sigma_scale: 0.4,
+            sigma_scale: 2.0,
             chain: ChainParams {
                 first_samples: 64,
-                refine_top: 4,
-                refine_factor: 8,
-                refine_levels: 2,
+                refine_top: 3,
+                refine_factor: 6,
+                refine_levels: 1,
                 prune_log_drop: 16.0,
                 max_hypotheses: 512,
                 rebuild_below: 4,
             },
+            soft_chain: true,
+            laplace: true,
+            laplace_ridge: 0.01,
+            c_samples: 4,
+            scene_box: Some([1.0, 1.0]),
         }
     }
 }
@@ -323,8 +346,20 @@ impl EstimatorParams {
         if self.full.c_samples > 100_000 {
             return bad("full.c_samples", "must be <= 100000");
         }
-        if !(self.fast.sigma_scale > 0.0 && self.fast.sigma_scale.is_finite()) {
+        let f = &self.fast;
+        if !(f.sigma_scale > 0.0 && f.sigma_scale.is_finite()) {
             return bad("fast.sigma_scale", "must be a finite number > 0");
+        }
+        if !(f.laplace_ridge >= 0.0 && f.laplace_ridge.is_finite()) {
+            return bad("fast.laplace_ridge", "must be a finite number >= 0");
+        }
+        if f.c_samples == 0 || f.c_samples > 100_000 {
+            return bad("fast.c_samples", "must be in 1..=100000");
+        }
+        if let Some([w, h]) = f.scene_box
+            && !(w > 0.0 && h > 0.0 && w.is_finite() && h.is_finite())
+        {
+            return bad("fast.scene_box", "both sides must be finite numbers > 0");
         }
         if self.baseline.samples == 0 || self.baseline.samples > 100_000_000 {
             return bad("baseline.samples", "must be in 1..=100000000");

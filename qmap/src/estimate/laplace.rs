@@ -1,0 +1,476 @@
+//! The fast method's posterior from the third view on: the chain's α-quadrature with
+//! every measurement's noise propagated, by a Laplace approximation across the chain.
+//!
+//! The chain parametrises the camera path by the first locus angle α and holds every
+//! A/B azimuth and heading at its measured value: each hypothesis is one point x*(α) of a
+//! curve in the space of all unknowns x = (P₁, θ₁, …, Pₙ, θₙ, C) (k = 3n + 2 numbers in the
+//! AB frame), with C fitted to its bearings. Weighting those points by the C bearings
+//! alone, at a tuned tolerance, and counting each as a point mass on C (the seed's fast
+//! method) treats the measured azimuths and headings as exact: the probabilities come out
+//! far too sharp.
+//!
+//! The posterior of the joint model is p(x | z) ∝ p(x)·e^(−χ²(x)/2) with χ² = |r(x)|² the
+//! whitened residual of all m = 4n − 1 measurements (azimuths with σφ, headings with σψ).
+//! Write x = x*(α) + η with η orthogonal to the curve's tangent t = dx*/dα; then
+//! dx = |t|·dα·dη, and in η the posterior is nearly Gaussian. Linearising r at x* (Jacobian
+//! J, information H = JᵀJ, gradient g = Jᵀr) and minimising over the slice tᵀη = 0:
+//!
+//! * η̂ = H⁻¹t·(tᵀH⁻¹g)/(tᵀH⁻¹t) − H⁻¹g and χ²⊥ = |r|² + gᵀη̂;
+//! * the slice's mass per unit α is e^(−χ²⊥/2)·|t|·det(H⊥)^(−½) with
+//!   det H⊥ = det H·(tᵀH⁻¹t)/|t|² (the information restricted to the slice);
+//! * C on the slice is Gaussian with mean Ĉ + η̂_C and covariance the C block of
+//!   H⁻¹ − H⁻¹t tᵀH⁻¹/(tᵀH⁻¹t).
+//!
+//! Every chain cell gets mass p(x* + η̂)·e^(−χ²⊥/2)·|t|·det(H⊥)^(−½)·Δα, with p the scene
+//! prior of [`super::FastParams::scene_box`] (cameras and C uniform in a box of unknown
+//! pose and scale), and contributes `c_samples` draws from its C Gaussian. The α
+//! quadrature integrates the curve itself exactly (folds, long valleys where the prior
+//! decides, near-solutions that noise turns into solutions), the slice Laplace the noise
+//! across it. A small ridge δ·I (`laplace_ridge`) keeps H invertible on degenerate
+//! geometry. The tangent t is exact: P₁ moves along its locus, every next pose follows
+//! from the linearised heading and A/B azimuth equations (a 3 × 3 solve per view), C
+//! follows its least-squares fit.
+//!
+//! Complexity: O(H·(m·25 + k³)) for H cells (the Jacobian has at most 5 entries per
+//! row), plus O(H·c_samples).
+
+// `!(x > 0.0)` is used on purpose: it is also true for NaN.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+
+use super::chain::Draw;
+use super::locus::*;
+use super::{Estimate, TripletEstimator, wrap_angle};
+use crate::edc::{NUM_STATES, classify_frame};
+use crate::error::QmapError;
+use rand::RngExt;
+use rand::rngs::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use std::f64::consts::PI;
+
+/// atan2(X − P) and its derivative with respect to P (the derivative with respect to X is
+/// its negative); `None` when X and P coincide.
+fn bearing(p: [f64; 2], x: [f64; 2]) -> Option<(f64, [f64; 2])> {
+    let (dx, dy) = (x[0] - p[0], x[1] - p[1]);
+    let r2 = dx * dx + dy * dy;
+    (r2 > 1e-24).then(|| (dy.atan2(dx), [dy / r2, -dx / r2]))
+}
+
+/// One sparse row of the whitened Jacobian: up to 5 (column, value) pairs, how many are
+/// used, and the whitened residual.
+type Row = ([(usize, f64); 5], usize, f64);
+
+/// Reusable buffers of [`Slicer::slice`] for k unknowns and m measurements.
+struct Slicer {
+    k: usize,
+    /// Sparse Jacobian rows.
+    rows: Vec<Row>,
+    /// k × k information, then its Cholesky factor (lower, row-major).
+    h: Vec<f64>,
+    g: Vec<f64>,
+    t: Vec<f64>,
+    /// Solves H⁻¹g, H⁻¹t.
+    sol: [Vec<f64>; 2],
+    /// The unknowns shifted by the slice's Gauss–Newton step.
+    xs: Vec<f64>,
+}
+
+/// One cell's slice: log mass per unit α (without the prior) and the Cholesky factor
+/// (l11, l21, l22) of C's covariance; the shifted unknowns are in [`Slicer::xs`].
+struct Slice {
+    logd: f64,
+    chol: [f64; 3],
+}
+
+/// Cholesky factor of the k × k matrix `h` + ridge·I in place (row-major lower
+/// triangle); returns ln det, `None` when not positive definite. O(k³).
+#[inline(always)]
+fn cholesky(h: &mut [f64], k: usize, ridge: f64) -> Option<f64> {
+    // ln det = 2·Σ ln Lᵢᵢ, the product taken in blocks of 8 (no overflow, few logs)
+    let (mut logdet, mut prod) = (0.0, 1.0);
+    for i in 0..k {
+        let (done, rest) = h.split_at_mut(i * k);
+        let row = &mut rest[..k];
+        for j in 0..=i {
+            let rj = if j < i {
+                &done[j * k..j * k + j]
+            } else {
+                &row[..0]
+            };
+            let dot: f64 = if j < i {
+                row[..j].iter().zip(rj).map(|(a, b)| a * b).sum()
+            } else {
+                row[..j].iter().map(|a| a * a).sum()
+            };
+            let s = row[j] + if i == j { ridge } else { 0.0 } - dot;
+            if i == j {
+                if !(s > 0.0) {
+                    return None;
+                }
+                let d = s.sqrt();
+                row[i] = d;
+                prod *= d;
+                if i % 8 == 7 {
+                    logdet += 2.0 * prod.ln();
+                    prod = 1.0;
+                }
+            } else {
+                row[j] = s / done[j * k + j];
+            }
+        }
+    }
+    Some(logdet + 2.0 * prod.ln())
+}
+
+impl Slicer {
+    fn new(n: usize) -> Slicer {
+        let k = 3 * n + 2;
+        Slicer {
+            k,
+            rows: Vec::with_capacity(4 * n),
+            h: vec![0.0; k * k],
+            g: vec![0.0; k],
+            t: vec![0.0; k],
+            sol: [vec![0.0; k], vec![0.0; k]],
+            xs: vec![0.0; k],
+        }
+    }
+
+    /// Whitened residuals and sparse Jacobian rows of the joint model at the chain point
+    /// `x` of `poses`. The chain satisfies every A/B azimuth and every exact heading step
+    /// by construction, so only the C bearings and the soft heading steps
+    /// ([`Pose::pen`] ≠ 0) have a residual to evaluate. O(m).
+    fn jacobian(
+        &mut self,
+        x: &[f64],
+        poses: &[Pose],
+        meas: &[Meas],
+        sa: f64,
+        sh: f64,
+    ) -> Option<()> {
+        let n = meas.len();
+        let ci = 3 * n;
+        let c = [x[ci], x[ci + 1]];
+        self.rows.clear();
+        // ∂atan2(X − P)/∂P
+        let dbear = |p: [f64; 2], t: [f64; 2]| {
+            let (dx, dy) = (t[0] - p[0], t[1] - p[1]);
+            let r2 = dx * dx + dy * dy;
+            (r2 > 1e-24).then(|| [dy / r2, -dx / r2])
+        };
+        for (i, m) in meas.iter().enumerate() {
+            let p = [x[3 * i], x[3 * i + 1]];
+            let th = x[3 * i + 2];
+            for tg in [[0.0, 0.0], [0.0, 1.0]] {
+                let dp = dbear(p, tg)?;
+                let e = [
+                    (3 * i, -dp[0] / sa),
+                    (3 * i + 1, -dp[1] / sa),
+                    (3 * i + 2, 1.0 / sa),
+                    (0, 0.0),
+                    (0, 0.0),
+                ];
+                self.rows.push((e, 3, 0.0));
+            }
+            let (b, dp) = bearing(p, c)?;
+            let e = [
+                (3 * i, -dp[0] / sa),
+                (3 * i + 1, -dp[1] / sa),
+                (3 * i + 2, 1.0 / sa),
+                (ci, dp[0] / sa),
+                (ci + 1, dp[1] / sa),
+            ];
+            self.rows.push((e, 5, wrap_angle(m.c - b + th) / sa));
+            if i + 1 < n {
+                let q = [x[3 * i + 3], x[3 * i + 4]];
+                let (res, dp) = if poses[i + 1].pen != 0.0 {
+                    let (b, dp) = bearing(p, q)?;
+                    (wrap_angle(m.psi - b + th) / sh, dp)
+                } else {
+                    (0.0, dbear(p, q)?)
+                };
+                let e = [
+                    (3 * i, -dp[0] / sh),
+                    (3 * i + 1, -dp[1] / sh),
+                    (3 * i + 2, 1.0 / sh),
+                    (3 * i + 3, dp[0] / sh),
+                    (3 * i + 4, dp[1] / sh),
+                ];
+                self.rows.push((e, 5, res));
+            }
+        }
+        Some(())
+    }
+
+    /// Solve L Lᵀ v = rhs in place with the Cholesky factor (row-major lower triangle)
+    /// in `h`. O(k²).
+    #[inline(always)]
+    fn solve(h: &[f64], k: usize, v: &mut [f64]) {
+        for i in 0..k {
+            let row = &h[i * k..i * k + i];
+            let s: f64 = row.iter().zip(&v[..i]).map(|(a, b)| a * b).sum();
+            v[i] = (v[i] - s) / h[i * k + i];
+        }
+        for i in (0..k).rev() {
+            let mut s = v[i];
+            for (j, vj) in v.iter().enumerate().skip(i + 1) {
+                s -= h[j * k + i] * vj;
+            }
+            v[i] = s / h[i * k + i];
+        }
+    }
+
+    /// The slice at `x` with tangent `self.t` (see the module docs). O(m·25 + k³).
+    fn slice(
+        &mut self,
+        x: &[f64],
+        poses: &[Pose],
+        meas: &[Meas],
+        sa: f64,
+        sh: f64,
+        ridge: f64,
+    ) -> Option<Slice> {
+        let k = self.k;
+        self.jacobian(x, poses, meas, sa, sh)?;
+        self.h.iter_mut().for_each(|v| *v = 0.0);
+        self.g.iter_mut().for_each(|v| *v = 0.0);
+        let mut r2 = 0.0;
+        for (e, len, r) in &self.rows {
+            r2 += r * r;
+            for a in 0..*len {
+                let (ca, va) = e[a];
+                self.g[ca] += va * r;
+                for &(cb, vb) in &e[..*len] {
+                    if cb <= ca {
+                        self.h[ca * k + cb] += va * vb;
+                    }
+                }
+            }
+        }
+        // Cholesky (lower triangle, in place); specialised for three views (k = 11)
+        let logdet = if k == 11 {
+            cholesky(&mut self.h[..121], 11, ridge)?
+        } else {
+            cholesky(&mut self.h, k, ridge)?
+        };
+        let h = &self.h;
+        let ci = k - 2;
+        let [a, b] = &mut self.sol;
+        a.copy_from_slice(&self.g);
+        b.copy_from_slice(&self.t);
+        if k == 11 {
+            Slicer::solve(&h[..121], 11, &mut a[..11]);
+            Slicer::solve(&h[..121], 11, &mut b[..11]);
+        } else {
+            Slicer::solve(h, k, a);
+            Slicer::solve(h, k, b);
+        }
+        // C is ordered last, so its block of H⁻¹ is (L_CC L_CCᵀ)⁻¹ (the inverse Schur
+        // complement) with L_CC the factor's last 2 × 2 block
+        let (p, q, r) = (
+            h[ci * k + ci],
+            h[(ci + 1) * k + ci],
+            h[(ci + 1) * k + ci + 1],
+        );
+        let (m00, m01, m11) = (p * p, p * q, q * q + r * r);
+        let det = m00 * m11 - m01 * m01;
+        let (y00, y01, y11) = (m11 / det, -m01 / det, m00 / det);
+        let dot = |p: &[f64], q: &[f64]| p.iter().zip(q).map(|(x, y)| x * y).sum::<f64>();
+        let s = dot(&self.t, b);
+        if !(s > 0.0 && s.is_finite()) {
+            return None;
+        }
+        let ta = dot(&self.t, a) / s;
+        let xs = &mut self.xs;
+        xs.copy_from_slice(x);
+        let mut gde = 0.0;
+        for j in 0..k {
+            let eta = b[j] * ta - a[j];
+            gde += self.g[j] * eta;
+            xs[j] += eta;
+        }
+        let chi2 = (r2 + gde).max(0.0);
+        let t2 = dot(&self.t, &self.t);
+        let logd = -0.5 * chi2 + t2.ln() - 0.5 * (logdet + s.ln());
+        let s00 = y00 - b[ci] * b[ci] / s;
+        let s01 = y01 - b[ci] * b[ci + 1] / s;
+        let s11 = y11 - b[ci + 1] * b[ci + 1] / s;
+        let l11 = s00.max(0.0).sqrt();
+        let l21 = if l11 > 0.0 { s01 / l11 } else { 0.0 };
+        let l22 = (s11 - l21 * l21).max(0.0).sqrt();
+        (logd.is_finite() && xs.iter().all(|v| v.is_finite())).then_some(Slice {
+            logd,
+            chol: [l11, l21, l22],
+        })
+    }
+
+    /// The unknowns of a chain hypothesis into `x`, and the chain's tangent dx/dα into
+    /// `self.t` (exact to first order: P₁ along its locus, each next pose from the
+    /// linearised heading and A/B azimuth equations, C from its least-squares fit).
+    /// In ray mode C starts at the first ray's point nearest the AB midpoint and does not
+    /// move with α. `None` on a singular step. O(n).
+    fn tangent(
+        &mut self,
+        x: &mut [f64],
+        poses: &[Pose],
+        fit: &CFit,
+        meas: &[Meas],
+        u: f64,
+        min_gamma: f64,
+    ) -> Option<()> {
+        let n = poses.len();
+        for (q, p) in poses.iter().enumerate() {
+            x[3 * q] = p.p[0];
+            x[3 * q + 1] = p.p[1];
+            x[3 * q + 2] = p.th;
+        }
+        let c = if fit.ray {
+            let w = poses[0].th + meas[0].c;
+            let dir = [w.cos(), w.sin()];
+            let t = (-poses[0].p[0] * dir[0] + (0.5 - poses[0].p[1]) * dir[1]).max(0.1);
+            [poses[0].p[0] + t * dir[0], poses[0].p[1] + t * dir[1]]
+        } else {
+            fit.c
+        };
+        x[3 * n] = c[0];
+        x[3 * n + 1] = c[1];
+        let t = &mut self.t;
+        // P₁(α) = r(α)·(−s·sin α, cos α) with r = sin(π − |γ| − α)/sin|γ|
+        let g = gamma_of(&meas[0], min_gamma);
+        let ag = g.abs();
+        let al = u * (PI - ag);
+        let r = (PI - ag - al).sin() / ag.sin();
+        let dr = -(PI - ag - al).cos() / ag.sin();
+        let sg = g.signum();
+        t[0] = -sg * (dr * al.sin() + r * al.cos());
+        t[1] = dr * al.cos() - r * al.sin();
+        // θ₁ = atan2(A − P₁) − φA
+        let (_, dpa) = bearing(poses[0].p, [0.0, 0.0])?;
+        t[2] = dpa[0] * t[0] + dpa[1] * t[1];
+        for i in 1..n {
+            // unknowns (x, y, θ) of pose i; equations ψ_{i−1}, φA_i, φB_i:
+            //   β(P_{i−1} → P_i) − θ_{i−1} = ψ, β(P_i → A) − θ_i = φA, β(P_i → B) − θ_i = φB
+            let (pp, pi) = (poses[i - 1].p, poses[i].p);
+            let (_, dpsi) = bearing(pp, pi)?; // ∂/∂P_{i−1}; ∂/∂P_i is its negative
+            let (_, da) = bearing(pi, [0.0, 0.0])?;
+            let (_, db) = bearing(pi, [0.0, 1.0])?;
+            let prev = [t[3 * i - 3], t[3 * i - 2], t[3 * i - 1]];
+            // ψ row: −dpsi·δP_i + dpsi·δP_{i−1} − δθ_{i−1} = 0
+            let rhs0 = dpsi[0] * prev[0] + dpsi[1] * prev[1] - prev[2];
+            // φA − φB rows eliminate θ_i: (da − db)·δP_i = 0; ψ: dpsi·δP_i = rhs0
+            let m = [[dpsi[0], dpsi[1]], [da[0] - db[0], da[1] - db[1]]];
+            let det = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+            if !(det.abs() > 1e-300) {
+                return None;
+            }
+            let dx = rhs0 * m[1][1] / det;
+            let dy = -rhs0 * m[1][0] / det;
+            t[3 * i] = dx;
+            t[3 * i + 1] = dy;
+            t[3 * i + 2] = da[0] * dx + da[1] * dy;
+        }
+        // C: least squares in its bearings, Σᵢ (β(Pᵢ → C) − θᵢ − φCᵢ)² minimal
+        if fit.ray {
+            t[3 * n] = 0.0;
+            t[3 * n + 1] = 0.0;
+        } else {
+            let (mut a00, mut a01, mut a11, mut b0, mut b1) = (0.0, 0.0, 0.0, 0.0, 0.0);
+            for (i, q) in poses.iter().enumerate() {
+                let (_, dp) = bearing(q.p, c)?;
+                // residual change: −dp·δC + dp·δP_i − δθ_i (∂β/∂C = −dp)
+                let dres = dp[0] * t[3 * i] + dp[1] * t[3 * i + 1] - t[3 * i + 2];
+                a00 += dp[0] * dp[0];
+                a01 += dp[0] * dp[1];
+                a11 += dp[1] * dp[1];
+                b0 += dp[0] * dres;
+                b1 += dp[1] * dres;
+            }
+            let det = a00 * a11 - a01 * a01;
+            if !(det > 0.0) {
+                return None;
+            }
+            t[3 * n] = (a11 * b0 - a01 * b1) / det;
+            t[3 * n + 1] = (a00 * b1 - a01 * b0) / det;
+        }
+        t.iter().all(|v| v.is_finite()).then_some(())
+    }
+}
+
+impl TripletEstimator {
+    /// The fast method's estimate from the third view on (see the module docs). `draws`
+    /// holds the single chain of the measured values. Errors only when no cell has a
+    /// finite mass (the caller then uses the chain's own weights).
+    /// O(H·(m·25 + k³) + H·c_samples) for H cells.
+    pub(super) fn laplace_estimate(
+        &self,
+        draws: &[Draw],
+        n: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Estimate, QmapError> {
+        let fp = &self.params.fast;
+        let (sa, sh) = (self.sig_az(), self.sig_hd());
+        let geo = self.geo();
+        let Some(d) = draws.iter().find(|d| !d.hyps.is_empty()) else {
+            return Err(QmapError::Degenerate("no chain to start from".into()));
+        };
+        let meas = &d.meas;
+        let k = 3 * n + 2;
+        let rot = scene_rotations(self.params.full.scene_angles);
+        let alen = d.alpha_len(geo.min_gamma);
+        let mut sl = Slicer::new(n);
+        let mut x = vec![0.0; k];
+        let mut pts: Vec<[f64; 2]> = Vec::with_capacity(n + 1);
+        // (log mass, cell index, C mean, C Cholesky)
+        let mut cells: Vec<(f64, usize, [f64; 2], [f64; 3])> = Vec::with_capacity(d.hyps.len());
+        for (i, h) in d.hyps.iter().enumerate() {
+            let poses = &d.poses[i * n..(i + 1) * n];
+            if sl
+                .tangent(&mut x, poses, &h.fit, meas, h.u, geo.min_gamma)
+                .is_none()
+            {
+                continue;
+            }
+            let Some(s) = sl.slice(&x, poses, meas, sa, sh, fp.laplace_ridge) else {
+                continue;
+            };
+            pts.clear();
+            let xs = &sl.xs;
+            pts.extend((0..=n).map(|q| [xs[3 * q], xs[3 * q + 1]]));
+            let lprior = match fp.scene_box {
+                Some(wh) => log_scene_prior(&pts, wh, &rot),
+                None => 0.0,
+            };
+            let lm = d.lw + s.logd + lprior + (h.width * alen).ln();
+            if lm.is_finite() {
+                cells.push((lm, i, [xs[k - 2], xs[k - 1]], s.chol));
+            }
+        }
+        if cells.is_empty() {
+            return Err(QmapError::Degenerate(
+                "no cell of the chain has a finite mass".into(),
+            ));
+        }
+        let best = cells.iter().map(|c| c.0).fold(f64::NEG_INFINITY, f64::max);
+        let mut w = [0.0; NUM_STATES];
+        let mut cams = vec![[0.0; NUM_STATES]; n];
+        let cs = fp.c_samples.max(1);
+        let mut count = 0;
+        for &(lm, i, c, [l11, l21, l22]) in &cells {
+            let wt = (lm - best).exp();
+            if !(wt > 1e-12) {
+                continue;
+            }
+            count += 1;
+            for (q, cam) in d.poses[i * n..(i + 1) * n].iter().zip(cams.iter_mut()) {
+                cam[classify_frame(q.p[0], q.p[1]).index()] += wt;
+            }
+            let per = wt / cs as f64;
+            for _ in 0..cs {
+                let z1: f64 = rng.sample(StandardNormal);
+                let z2: f64 = rng.sample(StandardNormal);
+                let p = [c[0] + l11 * z1, c[1] + l21 * z1 + l22 * z2];
+                w[classify_frame(p[0], p[1]).index()] += per;
+            }
+        }
+        Estimate::from_weights(&w, &cams, count, "cell")
+    }
+}
