@@ -108,6 +108,9 @@ fn triplet_estimate_all_methods() {
         assert!((1..=20).contains(&k));
         assert!(v["elapsed_ms"].as_f64().unwrap() >= 0.0);
         assert_eq!(v["camera_states"].as_array().unwrap().len(), 3);
+        assert!(v["views_used"].as_array().is_some_and(|u| u.len() <= 3));
+        assert!(v["widened"].is_boolean());
+        assert!(v["fallback"].is_null() || v["fallback"].is_string());
         // same seed, same JSON apart from elapsed_ms
         let mut again = json(&run(
             &[
@@ -119,6 +122,36 @@ fn triplet_estimate_all_methods() {
         first["elapsed_ms"] = 0.into();
         again["elapsed_ms"] = 0.into();
         assert_eq!(first, again, "{m} not deterministic");
+    }
+}
+
+/// Views no camera path explains (A and B 0.5° apart, headings pointing away from every
+/// locus) are valid input: a distribution that says it fell back, not an error.
+#[test]
+fn triplet_estimate_answers_inconsistent_views() {
+    let f = write_tmp(
+        r#"{"views": [
+  {"a": 0.2, "b": 1.0, "c": 3.0, "heading": 3.1},
+  {"a": -2.9, "b": 2.9, "c": -3.0, "heading": -3.1},
+  {"a": 0.5, "b": 0.5087, "c": 0.0, "heading": 1.5},
+  {"a": 2.0, "b": 2.2, "c": -2.2}]}"#,
+    );
+    for m in ["full", "fast", "baseline"] {
+        let out = run(
+            &[
+                "triplet",
+                "estimate",
+                "--input",
+                f.path().to_str().unwrap(),
+                "--method",
+                m,
+            ],
+            "",
+        );
+        assert!(out.status.success(), "{m}: {}", stderr(&out));
+        let v = json(&out);
+        dist_ok(&v["distribution"]);
+        assert_eq!(v["camera_states"].as_array().unwrap().len(), 4);
     }
 }
 

@@ -4,8 +4,8 @@
 use qmap::dist::Dist;
 use qmap::edc::classify;
 use qmap::estimate::{
-    BenchConfig, EstimatorParams, Method, Noise, TripletEstimator, View, bench_scenario, estimate,
-    simulate_views,
+    BenchConfig, EstimatorParams, Fallback, Method, Noise, TripletEstimator, View, bench_scenario,
+    estimate, simulate_views,
 };
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
@@ -69,36 +69,73 @@ fn degenerate_cases() -> Vec<Vec<View>> {
         ],
         // all bearings zero
         vec![v(0.0, 0.0, 0.0, Some(0.0)), v(0.0, 0.0, 0.0, None)],
+        // A and B 0.5° apart in every view (a camera almost on the line AB)
+        vec![
+            v(0.30, 0.30 + 0.5f64.to_radians(), 0.9, Some(1.2)),
+            v(-0.40, -0.40 - 0.5f64.to_radians(), 0.1, Some(-0.7)),
+            v(1.10, 1.10 + 0.5f64.to_radians(), -0.6, None),
+        ],
+        // contradictory: the headings point away from every locus, C on both sides
+        vec![
+            v(0.2, 1.0, 3.0, Some(3.1)),
+            v(-2.9, 2.9, -3.0, Some(-3.1)),
+            v(0.5, -0.5, 0.0, Some(1.5)),
+            v(2.0, 2.2, -2.2, None),
+        ],
+        // A and B opposite (the camera between them) in every view
+        vec![
+            v(0.0, std::f64::consts::PI, 0.5, Some(0.2)),
+            v(1.0, 1.0 - std::f64::consts::PI, 1.5, Some(0.2)),
+            v(-1.0, -1.0 + std::f64::consts::PI, -0.5, None),
+        ],
     ]
 }
 
+/// Every valid view set (finite azimuths, headings where needed) gets a distribution from
+/// every method: degenerate or contradictory views are answered by a fallback that says
+/// so, never by an error.
 #[test]
-fn degenerate_views_give_valid_distribution_or_error() {
+fn degenerate_views_give_a_distribution_that_says_so() {
+    let mut fell_back = 0;
     for noise in [Noise::from_deg(0.0, 0.0), Noise::from_deg(2.0, 5.0)] {
         for views in degenerate_cases() {
             for m in Method::ALL {
                 let mut est =
                     TripletEstimator::new(m, noise, EstimatorParams::default(), 3).unwrap();
-                for v in &views {
-                    match est.add_view(*v) {
-                        Ok(e) => {
-                            valid(&e.distribution);
-                            e.camera_states.iter().for_each(valid);
+                for (i, v) in views.iter().enumerate() {
+                    let e = est
+                        .add_view(*v)
+                        .unwrap_or_else(|e| panic!("{m:?} {views:?} view {i}: {e}"));
+                    valid(&e.distribution);
+                    assert_eq!(e.camera_states.len(), i + 1);
+                    e.camera_states.iter().for_each(valid);
+                    assert!(e.views_used.iter().all(|&k| k <= i));
+                    match e.fallback {
+                        None => assert_eq!(e.views_used, (0..=i).collect::<Vec<_>>()),
+                        Some(Fallback::Widened) => {
+                            assert!(e.widened);
+                            assert_eq!(e.views_used.len(), i + 1);
                         }
-                        Err(e) => assert!(!e.to_string().is_empty()),
+                        Some(Fallback::FewerViews) => assert!(e.views_used.len() <= i),
+                        Some(Fallback::Prior) => assert!(e.views_used.is_empty()),
+                    }
+                    if e.fallback.is_some() {
+                        fell_back += 1;
                     }
                 }
                 valid(est.distribution());
             }
         }
     }
+    // the contradictory sets do need fallbacks
+    assert!(fell_back > 0);
 }
 
 /// World positions of A, B, C and camera poses.
 type Scenario = ([f64; 2], [f64; 2], [f64; 2], Vec<[f64; 3]>);
 
 #[test]
-fn degenerate_worlds_give_valid_distribution_or_error() {
+fn degenerate_worlds_give_a_distribution() {
     let noise = Noise::from_deg(2.0, 5.0);
     let mut rng = ChaCha8Rng::seed_from_u64(1);
     let poses = [[1.0, -2.0, 0.3], [2.5, 0.5, 1.0], [0.5, 3.0, -2.0]];
@@ -131,12 +168,12 @@ fn degenerate_worlds_give_valid_distribution_or_error() {
     ];
     for (a, b, c, poses) in cases {
         match simulate_views(a, b, c, &poses, noise, &mut rng) {
+            // views that could be simulated are valid input: always a distribution
             Ok(views) => {
                 for m in Method::ALL {
-                    match estimate(&views, m, noise, &EstimatorParams::default(), 9) {
-                        Ok(e) => valid(&e.distribution),
-                        Err(e) => assert!(!e.to_string().is_empty()),
-                    }
+                    let e = estimate(&views, m, noise, &EstimatorParams::default(), 9)
+                        .unwrap_or_else(|e| panic!("{m:?}: {e}"));
+                    valid(&e.distribution);
                 }
             }
             Err(e) => assert!(!e.to_string().is_empty()),

@@ -70,6 +70,12 @@ struct Output {
     method: &'static str,
     camera_states: Vec<qmap::dist::Dist>,
     hypotheses: usize,
+    /// Views the distribution rests on (all, unless a fallback left some out).
+    views_used: Vec<usize>,
+    /// Whether the tolerances had to be widened.
+    widened: bool,
+    /// `null`, `"widened"`, `"fewer_views"` or `"prior"`.
+    fallback: Option<qmap::estimate::Fallback>,
     elapsed_ms: f64,
 }
 
@@ -118,6 +124,9 @@ pub fn run(cmd: Cmd) -> CliResult {
         method: Method::from(method).name(),
         camera_states: e.camera_states,
         hypotheses: e.hypotheses,
+        views_used: e.views_used,
+        widened: e.widened,
+        fallback: e.fallback,
         elapsed_ms,
     })
 }

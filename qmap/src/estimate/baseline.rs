@@ -4,7 +4,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use super::locus::*;
-use super::{Estimate, TripletEstimator, View};
+use super::{Core, Estimate, View};
 use crate::dist::Dist;
 use crate::edc::{NUM_STATES, classify_frame};
 use crate::error::QmapError;
@@ -12,7 +12,7 @@ use rand::RngExt;
 use rand::rngs::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
-impl TripletEstimator {
+impl Core {
     /// One view alone (baseline): (C distribution, camera distribution).
     pub(super) fn baseline_view(&self, v: &View, rng: &mut ChaCha8Rng) -> (Dist, Dist) {
         let geo = self.geo();

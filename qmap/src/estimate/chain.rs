@@ -7,7 +7,7 @@
 
 use super::locus::*;
 use super::params::ChainParams;
-use super::{Estimate, Method, TripletEstimator, View};
+use super::{Core, Estimate, Method, View};
 use crate::edc::{NUM_STATES, classify_frame};
 use crate::error::QmapError;
 use rand::RngExt;
@@ -250,7 +250,7 @@ pub(super) fn extend_draw(d: &mut Draw, m: Meas, cfg: &ChainCfg, geo: &Geo, offs
     refine_and_prune(d, cfg, geo);
 }
 
-impl TripletEstimator {
+impl Core {
     pub(super) fn extend_chains(
         &self,
         v: &View,

@@ -39,7 +39,7 @@
 
 use super::chain::Draw;
 use super::locus::*;
-use super::{Estimate, TripletEstimator, wrap_angle};
+use super::{Core, Estimate, wrap_angle};
 use crate::edc::{NUM_STATES, classify_frame};
 use crate::error::QmapError;
 use rand::RngExt;
@@ -395,7 +395,7 @@ impl Slicer {
     }
 }
 
-impl TripletEstimator {
+impl Core {
     /// The fast method's estimate from the third view on (see the module docs). `draws`
     /// holds the single chain of the measured values. Errors only when no cell has a
     /// finite mass (the caller then uses the chain's own weights).

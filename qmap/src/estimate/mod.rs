@@ -305,11 +305,10 @@ impl Estimate {
     }
 }
 
-/// Incremental single-triplet estimator: add views one at a time; the distribution is
-/// available after each. All randomness comes from a `ChaCha8Rng` seeded at construction,
-/// so the same views and seed give the same output.
+/// One method's estimator over a run of consecutive views, without fallbacks: a view it
+/// cannot explain is an error and leaves it unchanged. [`TripletEstimator`] wraps it.
 #[derive(Clone, Debug)]
-pub struct TripletEstimator {
+struct Core {
     method: Method,
     noise: Noise,
     params: EstimatorParams,
@@ -322,22 +321,17 @@ pub struct TripletEstimator {
     baseline_views: Vec<(Dist, Dist)>,
     /// Baseline: C's prior state distribution (uniform in the prior disc).
     c_prior: [f64; NUM_STATES],
+    /// Factor on every noise width and on the C prior's radius (1: as given; larger after
+    /// a widening fallback).
+    widen: f64,
     estimate: Estimate,
 }
 
-impl TripletEstimator {
-    /// A new estimator with no views (distribution uniform).
-    ///
-    /// Errors: negative or non-finite noise, parameters out of range.
-    pub fn new(
-        method: Method,
-        noise: Noise,
-        params: EstimatorParams,
-        seed: u64,
-    ) -> Result<TripletEstimator, QmapError> {
-        noise.validate()?;
-        params.validate()?;
-        Ok(TripletEstimator {
+impl Core {
+    /// A new core with no views; parameters already validated.
+    fn new(method: Method, noise: Noise, params: EstimatorParams, seed: u64, widen: f64) -> Core {
+        Core {
+            widen,
             method,
             noise,
             params,
@@ -360,47 +354,23 @@ impl TripletEstimator {
                 widened: false,
                 fallback: None,
             },
-        })
-    }
-
-    /// The method in use.
-    pub fn method(&self) -> Method {
-        self.method
-    }
-
-    /// Views added so far.
-    pub fn views(&self) -> &[View] {
-        &self.views
-    }
-
-    /// Supply (or replace) the heading of the last view, once the move is known.
-    pub fn set_last_heading(&mut self, heading: f64) -> Result<(), QmapError> {
-        let n = self.views.len();
-        if n == 0 {
-            return Err(QmapError::InvalidView {
-                index: 0,
-                reason: "no view to attach a heading to".into(),
-            });
         }
-        if !heading.is_finite() {
-            return Err(QmapError::NonFinite {
-                what: format!("view {} heading", n - 1),
-            });
-        }
-        self.views[n - 1].heading = Some(heading);
-        Ok(())
     }
 
     fn sig_az(&self) -> f64 {
-        self.noise
-            .azimuth
-            .max(self.params.geometry.min_sigma_deg.to_radians())
+        self.widen
+            * self
+                .noise
+                .azimuth
+                .max(self.params.geometry.min_sigma_deg.to_radians())
     }
 
     fn sig_hd(&self) -> f64 {
-        self.noise
-            .heading
-            .max(self.params.geometry.min_sigma_deg.to_radians())
+        self.widen
+            * self
+                .noise
+                .heading
+                .max(self.params.geometry.min_sigma_deg.to_radians())
     }
 
     fn geo(&self) -> Geo {
@@ -430,20 +400,16 @@ impl TripletEstimator {
             c_fit_iterations,
             min_gamma: g.min_gamma,
             min_sin2: g.min_ray_angle_deg.to_radians().sin().powi(2),
-            c_prior_radius: g.c_prior_radius,
+            c_prior_radius: g.c_prior_radius * self.widen,
             ray_samples: g.ray_samples,
             area_prior: g.area_prior,
         }
     }
 
-    /// Add one view and update the estimate.
-    ///
-    /// The previous view must carry its heading (given in it or via
-    /// [`TripletEstimator::set_last_heading`]). Errors (the estimator is then unchanged):
-    /// a non-finite azimuth or heading, a missing previous heading, more than
-    /// [`MAX_VIEWS`] views, or views no camera path can explain
-    /// ([`QmapError::Degenerate`]).
-    pub fn add_view(&mut self, v: View) -> Result<&Estimate, QmapError> {
+    /// Add one view (already validated; the previous view carries its heading) and update
+    /// the estimate. Errors (the core is then unchanged): views no camera path can
+    /// explain ([`QmapError::Degenerate`]).
+    fn add_view(&mut self, v: View) -> Result<&Estimate, QmapError> {
         let idx = self.views.len();
         for (name, x) in [("a", v.a), ("b", v.b), ("c", v.c)] {
             if !x.is_finite() {
@@ -522,6 +488,220 @@ impl TripletEstimator {
         self.estimate = estimate;
         Ok(&self.estimate)
     }
+}
+
+/// Widening factors tried, in order, when the views cannot be explained as given.
+const WIDEN: [f64; 3] = [4.0, 16.0, 64.0];
+
+/// Incremental single-triplet estimator: add views one at a time; the distribution is
+/// available after each. All randomness comes from a `ChaCha8Rng` seeded at construction,
+/// so the same views and seed give the same output.
+///
+/// Every valid view gets an answer (see the module docs, "Fallbacks"): when the method
+/// cannot explain the views as given, the tolerances are widened, then later runs of
+/// views are tried alone, and as a last resort the prior is returned; the estimate says
+/// which ([`Estimate::fallback`], [`Estimate::views_used`], [`Estimate::widened`]).
+#[derive(Clone, Debug)]
+pub struct TripletEstimator {
+    method: Method,
+    noise: Noise,
+    params: EstimatorParams,
+    seed: u64,
+    views: Vec<View>,
+    /// The method's estimator over views `start..`.
+    core: Core,
+    /// First view of the run the core explains (`views.len()` after the prior fallback).
+    start: usize,
+    estimate: Estimate,
+}
+
+impl TripletEstimator {
+    /// A new estimator with no views (distribution uniform).
+    ///
+    /// Errors: negative or non-finite noise, parameters out of range.
+    pub fn new(
+        method: Method,
+        noise: Noise,
+        params: EstimatorParams,
+        seed: u64,
+    ) -> Result<TripletEstimator, QmapError> {
+        noise.validate()?;
+        params.validate()?;
+        let core = Core::new(method, noise, params, seed, 1.0);
+        Ok(TripletEstimator {
+            method,
+            noise,
+            params,
+            seed,
+            views: Vec::new(),
+            estimate: core.estimate.clone(),
+            core,
+            start: 0,
+        })
+    }
+
+    /// The method in use.
+    pub fn method(&self) -> Method {
+        self.method
+    }
+
+    /// Views added so far.
+    pub fn views(&self) -> &[View] {
+        &self.views
+    }
+
+    /// Supply (or replace) the heading of the last view, once the move is known.
+    pub fn set_last_heading(&mut self, heading: f64) -> Result<(), QmapError> {
+        let n = self.views.len();
+        if n == 0 {
+            return Err(QmapError::InvalidView {
+                index: 0,
+                reason: "no view to attach a heading to".into(),
+            });
+        }
+        if !heading.is_finite() {
+            return Err(QmapError::NonFinite {
+                what: format!("view {} heading", n - 1),
+            });
+        }
+        self.views[n - 1].heading = Some(heading);
+        if let Some(last) = self.core.views.last_mut()
+            && self.start < n
+        {
+            last.heading = Some(heading);
+        }
+        Ok(())
+    }
+
+    /// Add one view and update the estimate.
+    ///
+    /// The previous view must carry its heading (given in it or via
+    /// [`TripletEstimator::set_last_heading`]). Errors (the estimator is then unchanged)
+    /// are for malformed input only: a non-finite azimuth or heading, a missing previous
+    /// heading, more than [`MAX_VIEWS`] views. Views the method cannot explain get a
+    /// broader answer instead (see the module docs, "Fallbacks").
+    pub fn add_view(&mut self, v: View) -> Result<&Estimate, QmapError> {
+        let idx = self.views.len();
+        for (name, x) in [("a", v.a), ("b", v.b), ("c", v.c)] {
+            if !x.is_finite() {
+                return Err(QmapError::NonFinite {
+                    what: format!("view {idx} azimuth {name}"),
+                });
+            }
+        }
+        if let Some(h) = v.heading
+            && !h.is_finite()
+        {
+            return Err(QmapError::NonFinite {
+                what: format!("view {idx} heading"),
+            });
+        }
+        if idx >= MAX_VIEWS {
+            return Err(QmapError::InvalidView {
+                index: idx,
+                reason: format!("at most {MAX_VIEWS} views per estimator"),
+            });
+        }
+        if idx > 0 && self.views[idx - 1].heading.is_none() {
+            return Err(QmapError::InvalidView {
+                index: idx,
+                reason: format!("view {} has no heading to chain this view", idx - 1),
+            });
+        }
+        if self.core.add_view(v).is_err() {
+            self.fall_back(v, idx);
+        }
+        self.views.push(v);
+        self.estimate = self.wrap();
+        Ok(&self.estimate)
+    }
+
+    /// The fallback ladder for view `idx` (`v`), which the core could not explain:
+    /// widen the tolerances of the whole run; else explain only a later run of views
+    /// (all but the first of the run, the last three, the last two, `v` alone), each at
+    /// every widening; else the prior. O(attempts · views).
+    fn fall_back(&mut self, v: View, idx: usize) {
+        let replay = |start: usize, level: usize, widen: f64| -> Option<Core> {
+            let seed = mix_seed(self.seed, 0xFA11_0000 + (start as u64) * 8 + level as u64);
+            let mut c = Core::new(self.method, self.noise, self.params, seed, widen);
+            for w in &self.views[start..idx] {
+                c.add_view(*w).ok()?;
+            }
+            c.add_view(v).ok()?;
+            Some(c)
+        };
+        let cur = self.core.widen;
+        for (level, &w) in WIDEN.iter().enumerate() {
+            if w > cur
+                && let Some(c) = replay(self.start, level + 1, w)
+            {
+                self.core = c;
+                return;
+            }
+        }
+        let mut starts = vec![
+            self.start + 1,
+            idx.saturating_sub(2),
+            idx.saturating_sub(1),
+            idx,
+        ];
+        starts.retain(|&s| s > self.start && s <= idx);
+        starts.dedup();
+        for s in starts {
+            for (level, w) in std::iter::once(1.0).chain(WIDEN).enumerate() {
+                if let Some(c) = replay(s, level, w) {
+                    self.core = c;
+                    self.start = s;
+                    return;
+                }
+            }
+        }
+        // nothing explains even this view alone: the prior, and a fresh run from the
+        // next view on
+        self.core = Core::new(
+            self.method,
+            self.noise,
+            self.params,
+            mix_seed(self.seed, 0xFA11_FFFF + idx as u64),
+            1.0,
+        );
+        self.start = idx + 1;
+    }
+
+    /// The public estimate of all `views` from the core's (which covers `start..`):
+    /// unused views get uniform camera states. O(20·n).
+    fn wrap(&self) -> Estimate {
+        let n = self.views.len();
+        let mut e = if self.start >= n {
+            let d = Dist::from_weights(&self.core.c_prior).unwrap_or_else(|_| Dist::uniform());
+            Estimate {
+                map_state: d.argmax(),
+                distribution: d,
+                camera_states: Vec::new(),
+                hypotheses: 0,
+                views_used: Vec::new(),
+                widened: false,
+                fallback: None,
+            }
+        } else {
+            self.core.estimate.clone()
+        };
+        let mut cams = vec![Dist::uniform(); self.start.min(n)];
+        cams.append(&mut e.camera_states);
+        e.camera_states = cams;
+        e.views_used = (self.start.min(n)..n).collect();
+        e.widened = self.start < n && self.core.widen > 1.0;
+        e.fallback = if self.start >= n {
+            Some(Fallback::Prior)
+        } else if self.start > 0 {
+            Some(Fallback::FewerViews)
+        } else if e.widened {
+            Some(Fallback::Widened)
+        } else {
+            None
+        };
+        e
+    }
 
     /// The current estimate (uniform before the first view).
     pub fn estimate(&self) -> &Estimate {
@@ -533,7 +713,8 @@ impl TripletEstimator {
         &self.estimate.distribution
     }
 
-    /// P(state of camera `view` in the AB frame). Errors: no such view.
+    /// P(state of camera `view` in the AB frame) (uniform for a view the estimate does
+    /// not use). Errors: no such view.
     pub fn camera_state(&self, view: usize) -> Result<&Dist, QmapError> {
         self.estimate
             .camera_states
@@ -647,7 +828,7 @@ mod tests {
             0,
         )
         .unwrap();
-        let prior = est.c_prior;
+        let prior = est.core.c_prior;
         assert!((prior.iter().sum::<f64>() - 1.0).abs() < 1e-12);
         assert!(prior.iter().all(|&p| p > 0.0), "{prior:?}");
         let w1: Vec<f64> = (0..NUM_STATES).map(|k| 1.0 + k as f64).collect();
@@ -656,12 +837,16 @@ mod tests {
         let d2 = Dist::from_weights(&w2).unwrap();
         let cam = Dist::uniform();
         // one view: its posterior unchanged
-        let one = est.baseline_estimate(&[(d1.clone(), cam.clone())]).unwrap();
+        let one = est
+            .core
+            .baseline_estimate(&[(d1.clone(), cam.clone())])
+            .unwrap();
         for k in 0..NUM_STATES {
             assert!((one.distribution.probs()[k] - d1.probs()[k]).abs() < 1e-12);
         }
         // two views: P1·P2/π, normalised (the prior counted once)
         let two = est
+            .core
             .baseline_estimate(&[(d1.clone(), cam.clone()), (d2.clone(), cam.clone())])
             .unwrap();
         let want: Vec<f64> = (0..NUM_STATES)
@@ -674,6 +859,7 @@ mod tests {
         // a view equal to the prior carries no information
         let pd = Dist::from_weights(&prior).unwrap();
         let same = est
+            .core
             .baseline_estimate(&[(d1.clone(), cam.clone()), (pd, cam)])
             .unwrap();
         for k in 0..NUM_STATES {

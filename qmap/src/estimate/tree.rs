@@ -4,7 +4,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 use super::locus::*;
-use super::{Estimate, TripletEstimator, View, wrap_angle};
+use super::{Core, Estimate, View, wrap_angle};
 use crate::edc::{NUM_STATES, classify_frame};
 use crate::error::QmapError;
 use rand::RngExt;
@@ -27,7 +27,7 @@ impl TreeHyp {
     }
 }
 
-impl TripletEstimator {
+impl Core {
     /// Seed-tree sampler: add one view to the survivors (see [`FullSampler::SeedTree`]).
     /// O(survivors · samples_per_view · n) for the n-th view.
     pub(super) fn extend_tree(
