@@ -6,3 +6,4 @@ mod cli_plan;
 mod cli_planner;
 mod cli_qmap;
 mod common;
+mod qmap_testing;

@@ -100,3 +100,5 @@ pub mod metrics;
 pub mod perm;
 pub mod propagate;
 pub mod refine;
+#[cfg(feature = "testing")]
+pub mod testing;
