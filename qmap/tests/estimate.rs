@@ -304,9 +304,7 @@ fn full_and_fast_are_calibrated_seed_fast_is_not() {
     let (full, fast) = (&rows[0].1, &rows[1].1);
     let mut seed = cfg.clone();
     seed.methods = vec![Method::Fast];
-    seed.params.fast.laplace = false;
-    seed.params.fast.soft_chain = false;
-    seed.params.fast.sigma_scale = 0.4;
+    seed.params.fast = qmap::estimate::FastParams::seed();
     let old = &qmap::estimate::run_bench(&seed).unwrap()[0].1;
     eprintln!(
         "log score full {} fast {} seed fast {}; brier full {} fast {} seed fast {}",

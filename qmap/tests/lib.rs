@@ -1,5 +1,6 @@
 //! Integration tests of `qmap` (one binary; one submodule per area).
 
+mod calibration;
 mod compose;
 mod dist;
 mod edc;

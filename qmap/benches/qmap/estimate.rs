@@ -50,6 +50,19 @@ fn triplets(c: &mut Criterion) {
             black_box(estimate(&pool[k], Method::Full, noise, &scene, k as u64).ok())
         })
     });
+    // the seed's fast method: exact intersections, tolerance weights, point masses
+    let seed_fast = EstimatorParams {
+        fast: qmap::estimate::FastParams::seed(),
+        ..EstimatorParams::default()
+    };
+    group.sample_size(50);
+    let mut k = 0usize;
+    group.bench_function(BenchmarkId::from_parameter("fast_seed"), |b| {
+        b.iter(|| {
+            k = (k + 1) % pool.len();
+            black_box(estimate(&pool[k], Method::Fast, noise, &seed_fast, k as u64).ok())
+        })
+    });
     group.finish();
 }
 

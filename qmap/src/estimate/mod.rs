@@ -34,10 +34,31 @@
 //!   reached along a ray), i.e. a uniform prior on camera positions rather than on the
 //!   measurements; this removes spurious solutions with a camera next to A or B. The full
 //!   method adds a proper position prior on cameras and C (see [`Method::Full`]).
-//! * **Fallbacks.** If fewer than `rebuild_below` hypotheses survive a view, all views are
-//!   replayed on an 8× finer grid; if the fast method still finds no chain (the ray at
-//!   the measured heading misses the next locus), the last heading is retried at
-//!   ψ ± k·σψ, k = 1, 2, 3, each weighted exp(−k²/2). Only then is the view rejected.
+//! * **Rebuild.** If fewer than `rebuild_below` hypotheses survive a view, all views are
+//!   replayed on an 8× finer grid; if the fast method still finds no chain, the last
+//!   heading is retried at ψ ± k·σψ, k = 1, 2, 3, each weighted exp(−k²/2).
+//!
+//! # Fallbacks: every valid input gets a distribution
+//!
+//! Valid input is finite azimuths, at least one view, a heading on every view that has a
+//! successor; errors are for malformed input only. Views the method cannot explain as
+//! given — A and B a fraction of a degree apart, noise that pushes the chain off the
+//! loci, contradictory headings — are answered by a ladder, and the [`Estimate`] says
+//! which step it took ([`Estimate::fallback`], [`Estimate::views_used`],
+//! [`Estimate::widened`]):
+//! 1. replay the run of views with every noise width and the C prior's radius widened
+//!    4×, 16×, 64× (a broader, honest distribution: "the views fit only if the noise is
+//!    larger than stated");
+//! 2. else explain only a later run of views — all but the first of the run, the last
+//!    three, the last two, the new view alone —, each as given and at every widening;
+//!    the earlier views are left out, their camera states uniform, and later views extend
+//!    the new run;
+//! 3. else the prior (uniform; for the baseline its disc prior), and a fresh run from the
+//!    next view on.
+//!
+//! Measured (`qexplore bench triplet`, 2000 random 3-view triplets per noise level,
+//! seed 101): no refusals for any method at noiseless, 2°/5° and 3°/7°; the fast method
+//! takes a fallback in 0.5–1.3% of the triplets, the full method in 0.05%.
 //!
 //! # Methods
 //!
@@ -77,11 +98,28 @@
 //!   error). On the bench they lower the median DMSE from 0.399 to 0.368 and the Brier
 //!   score from 0.414 to 0.383; the exact posterior itself has median DMSE 0.402 and
 //!   Brier 0.370 (256 draws: 0.391 and 0.371). The result is
-//!   calibrated (see [`MethodSummary::reliability`]); it is broader than the fast
-//!   method's because the fast method ignores the noise propagated into C.
-//! * [`Method::Fast`] — geometry only: the measured values define a single locus chain, no
-//!   noise samples; the residual tolerance is the inflated width
-//!   `sigma_scale·√(σφ² + σψ²)`; each hypothesis contributes its triangulated C.
+//!   calibrated (see [`MethodSummary::reliability`]).
+//! * [`Method::Fast`] — one chain of the measured values, no noise samples; the chain's
+//!   tolerance is the inflated width `sigma_scale·√(σφ² + σψ²)`, and a motion ray that
+//!   misses the next locus continues to the locus point nearest its direction, penalised
+//!   by the heading's Gaussian likelihood (`soft_chain`). The seed's version
+//!   ([`FastParams::seed`]) stops there, with exact intersections only, and counts each
+//!   hypothesis as a point mass on its triangulated C: it takes the
+//!   measured azimuths and headings as exact and is overconfident (on 2000 bench triplets
+//!   at 2°/5°, seed 101: ECE 0.24, Brier 0.60). From the third view on (`laplace`, the
+//!   default) every chain cell is instead weighted by the Laplace approximation of the
+//!   joint model across the chain and spreads C by that Gaussian. With x*(α) the cell's
+//!   point of the chain curve in the space of all unknowns (every pose and C), t = dx*/dα
+//!   its tangent, J the Jacobian of all whitened residuals r (azimuths and headings),
+//!   H = JᵀJ and g = Jᵀr: the Gauss–Newton step on the slice tᵀη = 0 is
+//!   η̂ = H⁻¹t·(tᵀH⁻¹g)/(tᵀH⁻¹t) − H⁻¹g, the slice's χ² is |r|² + gᵀη̂, its information
+//!   det H⊥ = det H·(tᵀH⁻¹t)/|t|², and the cell's mass is
+//!   p(x* + η̂)·e^(−χ²/2)·|t|·det(H⊥)^(−½)·Δα (p the scene prior), with C Gaussian on the
+//!   slice (covariance: the C block of H⁻¹ − H⁻¹ttᵀH⁻¹/(tᵀH⁻¹t)). The α quadrature keeps
+//!   what a single Gaussian cannot (folds, long valleys where the prior decides,
+//!   near-solutions that noise turns into solutions). On the same triplets: ECE 0.08,
+//!   Brier 0.47; 1.8·10⁶ instructions per 3-view triplet against the seed version's
+//!   1.4·10⁶.
 //! * [`Method::Baseline`] — Padgett-style: each view alone, no motion model (camera
 //!   anywhere on its locus, C anywhere on its ray, bearings perturbed by their noise),
 //!   each view's posterior P(s | zᵢ) is mixed with `floor` of the uniform distribution
@@ -92,8 +130,10 @@
 //! The estimator also gives the camera's own qualitative state in the AB frame for every
 //! view (qualitative localisation).
 //!
-//! Complexity per added view: Full O(draws·(H + refine)·n·(1 + c_samples·scene_angles)), Fast O((H + refine)·n) with
-//! H ≤ `max_hypotheses` hypotheses and n views; Baseline O(samples).
+//! Complexity per added view: Full O(draws·(H + refine)·n·(1 + c_samples·scene_angles)),
+//! Fast O((H + refine)·n) plus, from the third view on, O(H·(n + k³)) for the Laplace
+//! weights (k = 3n + 2), with H ≤ `max_hypotheses` hypotheses and n views; Baseline
+//! O(samples). A fallback replays the run: at most 19 replays of at most n views.
 
 // `!(x > 0.0)` is used on purpose: it is also true for NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]

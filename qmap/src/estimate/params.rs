@@ -217,6 +217,29 @@ impl Default for FastParams {
     }
 }
 
+impl FastParams {
+    /// The seed's fast method: exact intersections with tolerance weights and a point
+    /// mass on each hypothesis' triangulated C (the defaults before the Laplace weights;
+    /// overconfident, see the module docs).
+    pub fn seed() -> FastParams {
+        FastParams {
+            sigma_scale: 0.4,
+            chain: ChainParams {
+                first_samples: 64,
+                refine_top: 4,
+                refine_factor: 8,
+                refine_levels: 2,
+                prune_log_drop: 16.0,
+                max_hypotheses: 512,
+                rebuild_below: 4,
+            },
+            soft_chain: false,
+            laplace: false,
+            ..FastParams::default()
+        }
+    }
+}
+
 /// Parameters of [`Method::Baseline`](super::Method::Baseline).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
