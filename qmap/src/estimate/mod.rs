@@ -767,6 +767,10 @@ impl TripletEstimator {
 }
 
 /// Estimate from a complete list of views (convenience over [`TripletEstimator`]).
+///
+/// Errors: invalid noise or parameters, or malformed views (non-finite values, a missing
+/// heading on a view that has a successor, more than [`MAX_VIEWS`] views); views the
+/// method cannot explain get a fallback answer (see the module docs).
 pub fn estimate(
     views: &[View],
     method: Method,
