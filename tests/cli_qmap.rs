@@ -234,6 +234,64 @@ fn bench_triplet_small_run() {
     assert_eq!(first, again);
 }
 
+/// The gold row: the exact posterior scored like a method, and every method compared
+/// with it on the same trials; the proper scores on every method.
+#[test]
+fn bench_triplet_gold_row_and_proper_scores() {
+    let out = run(
+        &[
+            "bench",
+            "triplet",
+            "--trials",
+            "4",
+            "--gold-trials",
+            "2",
+            "--gold-draws",
+            "20",
+            "--gold-grid",
+            "200",
+            "--methods",
+            "fast",
+            "--seed",
+            "2",
+        ],
+        "",
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v = json(&out);
+    for k in ["accuracy", "brier", "log_score", "ece"] {
+        assert!(v["fast"][k].as_f64().is_some(), "fast.{k}");
+        assert!(v["gold"][k].as_f64().is_some(), "gold.{k}");
+    }
+    assert_eq!(v["gold"]["trials"], 2);
+    assert_eq!(v["gold"]["draws"], 20);
+    assert!(v["gold"]["methods"]["fast"]["tv_median"].as_f64().is_some());
+    assert_eq!(v["fast"]["failures"], 0);
+    assert_bad(
+        &run(
+            &["bench", "triplet", "--trials", "2", "--gold-trials", "3"],
+            "",
+        ),
+        "--gold-trials",
+    );
+    assert_bad(
+        &run(
+            &[
+                "bench",
+                "triplet",
+                "--trials",
+                "2",
+                "--gold-trials",
+                "1",
+                "--gold-draws",
+                "0",
+            ],
+            "",
+        ),
+        "--gold-draws",
+    );
+}
+
 #[test]
 fn bench_triplet_bad_args() {
     assert_bad(
