@@ -121,6 +121,61 @@ fn cholesky(h: &mut [f64], k: usize, ridge: f64) -> Option<f64> {
     Some(logdet + 2.0 * prod.ln())
 }
 
+/// [`cholesky`] of the K × K matrix `h` (row-major) + ridge·I followed by the solves
+/// H⁻¹a and H⁻¹b in place, with rows of a length known at compile time; ln det H, `None`
+/// when not positive definite. O(K³).
+fn factor_solve_fixed<const K: usize>(
+    h: &mut [f64],
+    ridge: f64,
+    a: &mut [f64],
+    b: &mut [f64],
+) -> Option<f64> {
+    let (rows, _) = h.as_chunks_mut::<K>();
+    let rows = rows.get_mut(..K)?;
+    let (a, b): (&mut [f64; K], &mut [f64; K]) = (a.try_into().ok()?, b.try_into().ok()?);
+    let (mut logdet, mut prod) = (0.0, 1.0);
+    for i in 0..K {
+        let (done, rest) = rows.split_at_mut(i);
+        let row = &mut rest[0];
+        for j in 0..i {
+            let rj = &done[j];
+            let mut s = row[j];
+            for q in 0..j {
+                s -= row[q] * rj[q];
+            }
+            row[j] = s / rj[j];
+        }
+        let s = row[i] + ridge - row[..i].iter().map(|v| v * v).sum::<f64>();
+        if !(s > 0.0) {
+            return None;
+        }
+        let d = s.sqrt();
+        row[i] = d;
+        prod *= d;
+        if i % 8 == 7 {
+            logdet += 2.0 * prod.ln();
+            prod = 1.0;
+        }
+    }
+    for v in [&mut *a, &mut *b] {
+        for i in 0..K {
+            let mut s = v[i];
+            for q in 0..i {
+                s -= rows[i][q] * v[q];
+            }
+            v[i] = s / rows[i][i];
+        }
+        for i in (0..K).rev() {
+            let mut s = v[i];
+            for (j, row) in rows.iter().enumerate().skip(i + 1) {
+                s -= row[i] * v[j];
+            }
+            v[i] = s / rows[i][i];
+        }
+    }
+    Some(logdet + 2.0 * prod.ln())
+}
+
 impl Slicer {
     fn new(n: usize) -> Slicer {
         let k = 3 * n + 2;
@@ -246,24 +301,21 @@ impl Slicer {
                 }
             }
         }
-        // Cholesky (lower triangle, in place); specialised for three views (k = 11)
-        let logdet = if k == 11 {
-            cholesky(&mut self.h[..121], 11, ridge)?
-        } else {
-            cholesky(&mut self.h, k, ridge)?
-        };
-        let h = &self.h;
         let ci = k - 2;
         let [a, b] = &mut self.sol;
         a.copy_from_slice(&self.g);
         b.copy_from_slice(&self.t);
-        if k == 11 {
-            Slicer::solve(&h[..121], 11, &mut a[..11]);
-            Slicer::solve(&h[..121], 11, &mut b[..11]);
+        // Cholesky (lower triangle, in place) and the two solves; specialised for three
+        // views (k = 11: fixed-size rows the compiler unrolls)
+        let logdet = if k == 11 {
+            factor_solve_fixed::<11>(&mut self.h, ridge, a, b)?
         } else {
-            Slicer::solve(h, k, a);
-            Slicer::solve(h, k, b);
-        }
+            let ld = cholesky(&mut self.h, k, ridge)?;
+            Slicer::solve(&self.h, k, a);
+            Slicer::solve(&self.h, k, b);
+            ld
+        };
+        let h = &self.h;
         // C is ordered last, so its block of H⁻¹ is (L_CC L_CCᵀ)⁻¹ (the inverse Schur
         // complement) with L_CC the factor's last 2 × 2 block
         let (p, q, r) = (
