@@ -118,7 +118,7 @@
 //!   slice (covariance: the C block of H⁻¹ − H⁻¹ttᵀH⁻¹/(tᵀH⁻¹t)). The α quadrature keeps
 //!   what a single Gaussian cannot (folds, long valleys where the prior decides,
 //!   near-solutions that noise turns into solutions). On the same triplets: ECE 0.08,
-//!   Brier 0.47; 1.8·10⁶ instructions per 3-view triplet against the seed version's
+//!   Brier 0.47; 1.7·10⁶ instructions per 3-view triplet against the seed version's
 //!   1.4·10⁶.
 //! * [`Method::Baseline`] — Padgett-style: each view alone, no motion model (camera
 //!   anywhere on its locus, C anywhere on its ray, bearings perturbed by their noise),
