@@ -40,7 +40,7 @@
 //! | full (default) | 0.368 | 0.642 | 0.383 | −0.741 | 0.717 |
 //! | full, 256 draws | 0.391 | 0.673 | 0.371 | −0.689 | 0.727 |
 //! | full before the exact C integral and scene prior | 0.399 | 0.644 | 0.414 | −0.838 | 0.690 |
-//! | fast | 0.196 | 0.033 | 0.582 | −2.586 | 0.647 |
+//! | fast (the seed's method, `FastParams::seed()`) | 0.196 | 0.033 | 0.582 | −2.586 | 0.647 |
 //!
 //! TV(full, reference B): median 0.040, mean 0.067 (before: 0.077, 0.122; 256 draws:
 //! 0.026, 0.048). The exact posterior's median DMSE is 0.40: the seed's 0.16 is not a
