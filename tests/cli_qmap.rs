@@ -108,6 +108,9 @@ fn triplet_estimate_all_methods() {
         assert!((1..=20).contains(&k));
         assert!(v["elapsed_ms"].as_f64().unwrap() >= 0.0);
         assert_eq!(v["camera_states"].as_array().unwrap().len(), 3);
+        assert!(v["views_used"].as_array().is_some_and(|u| u.len() <= 3));
+        assert!(v["widened"].is_boolean());
+        assert!(v["fallback"].is_null() || v["fallback"].is_string());
         // same seed, same JSON apart from elapsed_ms
         let mut again = json(&run(
             &[
@@ -119,6 +122,36 @@ fn triplet_estimate_all_methods() {
         first["elapsed_ms"] = 0.into();
         again["elapsed_ms"] = 0.into();
         assert_eq!(first, again, "{m} not deterministic");
+    }
+}
+
+/// Views no camera path explains (A and B 0.5° apart, headings pointing away from every
+/// locus) are valid input: a distribution that says it fell back, not an error.
+#[test]
+fn triplet_estimate_answers_inconsistent_views() {
+    let f = write_tmp(
+        r#"{"views": [
+  {"a": 0.2, "b": 1.0, "c": 3.0, "heading": 3.1},
+  {"a": -2.9, "b": 2.9, "c": -3.0, "heading": -3.1},
+  {"a": 0.5, "b": 0.5087, "c": 0.0, "heading": 1.5},
+  {"a": 2.0, "b": 2.2, "c": -2.2}]}"#,
+    );
+    for m in ["full", "fast", "baseline"] {
+        let out = run(
+            &[
+                "triplet",
+                "estimate",
+                "--input",
+                f.path().to_str().unwrap(),
+                "--method",
+                m,
+            ],
+            "",
+        );
+        assert!(out.status.success(), "{m}: {}", stderr(&out));
+        let v = json(&out);
+        dist_ok(&v["distribution"]);
+        assert_eq!(v["camera_states"].as_array().unwrap().len(), 4);
     }
 }
 
@@ -199,6 +232,64 @@ fn bench_triplet_small_run() {
         again[m]["ms_per_triplet"] = 0.into();
     }
     assert_eq!(first, again);
+}
+
+/// The gold row: the exact posterior scored like a method, and every method compared
+/// with it on the same trials; the proper scores on every method.
+#[test]
+fn bench_triplet_gold_row_and_proper_scores() {
+    let out = run(
+        &[
+            "bench",
+            "triplet",
+            "--trials",
+            "4",
+            "--gold-trials",
+            "2",
+            "--gold-draws",
+            "20",
+            "--gold-grid",
+            "200",
+            "--methods",
+            "fast",
+            "--seed",
+            "2",
+        ],
+        "",
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let v = json(&out);
+    for k in ["accuracy", "brier", "log_score", "ece"] {
+        assert!(v["fast"][k].as_f64().is_some(), "fast.{k}");
+        assert!(v["gold"][k].as_f64().is_some(), "gold.{k}");
+    }
+    assert_eq!(v["gold"]["trials"], 2);
+    assert_eq!(v["gold"]["draws"], 20);
+    assert!(v["gold"]["methods"]["fast"]["tv_median"].as_f64().is_some());
+    assert_eq!(v["fast"]["failures"], 0);
+    assert_bad(
+        &run(
+            &["bench", "triplet", "--trials", "2", "--gold-trials", "3"],
+            "",
+        ),
+        "--gold-trials",
+    );
+    assert_bad(
+        &run(
+            &[
+                "bench",
+                "triplet",
+                "--trials",
+                "2",
+                "--gold-trials",
+                "1",
+                "--gold-draws",
+                "0",
+            ],
+            "",
+        ),
+        "--gold-draws",
+    );
 }
 
 #[test]

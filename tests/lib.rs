@@ -10,3 +10,4 @@ mod cli_qmap;
 mod cli_worlds;
 mod common;
 mod one_core;
+mod qmap_testing;
