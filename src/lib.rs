@@ -10,7 +10,11 @@
 //!   regulated pure pursuit and the embeddable next-best-view planner;
 //! - [`eval`]: the 2D simulator, worlds, exploration runs, baselines and reports.
 //!
-//! The `qexplore` binary (see `INTERFACE.md`) is a thin command-line layer over them.
+//! [`commands`] holds the pure part of the command-line tool's commands (input and
+//! output documents, validation), shared by the `qexplore` binary — a thin
+//! command-line layer over the crates — and the Python module.
+
+pub mod commands;
 
 pub use eval;
 pub use planner;

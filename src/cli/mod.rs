@@ -56,6 +56,15 @@ impl CliError {
     }
 }
 
+impl From<qexplore::commands::CommandError> for CliError {
+    fn from(e: qexplore::commands::CommandError) -> Self {
+        match e {
+            qexplore::commands::CommandError::BadInput(m) => CliError::BadInput(m),
+            qexplore::commands::CommandError::Internal(m) => CliError::Internal(anyhow::anyhow!(m)),
+        }
+    }
+}
+
 impl From<anyhow::Error> for CliError {
     fn from(e: anyhow::Error) -> Self {
         CliError::Internal(e)

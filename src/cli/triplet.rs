@@ -1,7 +1,8 @@
 //! `qexplore triplet ...`: single-triplet estimation (see INTERFACE.md).
 
 use super::{CliError, CliResult, emit_json, parse_json, read_file};
-use qmap::estimate::{EstimatorParams, Method, Noise, TripletEstimator, View};
+use qexplore::commands::triplet::{TripletInput, estimate_triplet};
+use qmap::estimate::Method;
 use std::path::PathBuf;
 
 /// Estimation method on the command line.
@@ -43,36 +44,6 @@ pub enum Cmd {
     },
 }
 
-#[derive(serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-struct Input {
-    views: Vec<View>,
-    #[serde(default = "default_az")]
-    azimuth_noise_deg: f64,
-    #[serde(default = "default_hd")]
-    heading_noise_deg: f64,
-    #[serde(default)]
-    params: Option<EstimatorParams>,
-}
-
-fn default_az() -> f64 {
-    2.0
-}
-
-fn default_hd() -> f64 {
-    5.0
-}
-
-#[derive(serde::Serialize)]
-struct Output {
-    distribution: qmap::dist::Dist,
-    map_state: u8,
-    method: &'static str,
-    camera_states: Vec<qmap::dist::Dist>,
-    hypotheses: usize,
-    elapsed_ms: f64,
-}
-
 /// Run the subcommand.
 pub fn run(cmd: Cmd) -> CliResult {
     let Cmd::Estimate {
@@ -81,43 +52,7 @@ pub fn run(cmd: Cmd) -> CliResult {
         seed,
     } = cmd;
     let text = read_file(&input)?;
-    let inp: Input = parse_json(&text, &input.display().to_string())?;
-    for (name, v) in [
-        ("azimuth_noise_deg", inp.azimuth_noise_deg),
-        ("heading_noise_deg", inp.heading_noise_deg),
-    ] {
-        if !v.is_finite() || v < 0.0 {
-            return Err(CliError::bad(format!(
-                "{name} must be a finite number >= 0, got {v}"
-            )));
-        }
-    }
-    let n = inp.views.len();
-    for (i, v) in inp.views.iter().enumerate() {
-        if i + 1 < n && v.heading.is_none() {
-            return Err(CliError::bad(format!(
-                "views[{i}].heading is missing (needed to chain views[{}])",
-                i + 1
-            )));
-        }
-    }
-    let noise = Noise::from_deg(inp.azimuth_noise_deg, inp.heading_noise_deg);
-    let params = inp.params.unwrap_or_default();
-    let t0 = std::time::Instant::now();
-    let mut est = TripletEstimator::new(method.into(), noise, params, seed)
-        .map_err(|e| CliError::bad(e.to_string()))?;
-    for (i, v) in inp.views.iter().enumerate() {
-        est.add_view(*v)
-            .map_err(|e| CliError::bad(format!("views[{i}]: {e}")))?;
-    }
-    let e = est.estimate().clone();
-    let elapsed_ms = t0.elapsed().as_secs_f64() * 1e3;
-    emit_json(&Output {
-        map_state: e.map_state.number(),
-        distribution: e.distribution,
-        method: Method::from(method).name(),
-        camera_states: e.camera_states,
-        hypotheses: e.hypotheses,
-        elapsed_ms,
-    })
+    let inp: TripletInput = parse_json(&text, &input.display().to_string())?;
+    let out = estimate_triplet(&inp, method.into(), seed).map_err(CliError::from)?;
+    emit_json(&out)
 }
