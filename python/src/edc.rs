@@ -111,7 +111,7 @@ pub fn classify<'py>(
 /// the best of ``repeats`` passes over the ``N`` triples (``batch_s``, seconds) and the
 /// time of one call (``call_s``, best pass divided by ``N``).
 #[pyfunction]
-#[pyo3(signature = (a, b, c, repeats=20))]
+#[pyo3(name = "_bench_classify", signature = (a, b, c, repeats=20))]
 pub fn bench_classify<'py>(
     py: Python<'py>,
     a: &Bound<'py, PyAny>,
@@ -194,7 +194,10 @@ pub fn compose<'py>(
 /// ``(xmin, xmax, ymin, ymax)`` in baselines (default ``(-2, 2, -2, 3)``), as
 /// ``qexplore compose-table`` does. Regeneration releases the GIL.
 #[pyfunction]
-#[pyo3(signature = (samples=None, seed=None, r#box=None))]
+#[pyo3(
+    signature = (samples=None, seed=None, r#box=None),
+    text_signature = "(samples=None, seed=0, box=None)"
+)]
 pub fn composition_table<'py>(
     py: Python<'py>,
     samples: Option<&Bound<'py, PyAny>>,

@@ -125,7 +125,10 @@ fn prepare_out_dir(dir: &Path) -> PyResult<()> {
 /// Runs without the GIL; Ctrl-C (or an exception in ``progress``) stops the run at the
 /// next decision and is raised. Same arguments, same record (apart from ``*_ms``).
 #[pyfunction]
-#[pyo3(signature = (world=None, policy=None, seed=None, max_steps=None, params=None, sensor=None, out=None, map=None, progress=None))]
+#[pyo3(
+    signature = (world=None, policy=None, seed=None, max_steps=None, params=None, sensor=None, out=None, map=None, progress=None),
+    text_signature = "(world=None, policy='nbv', seed=0, max_steps=None, params=None, sensor='range-bearing', out=None, map='surfaces', progress=None)"
+)]
 #[allow(clippy::too_many_arguments)]
 pub fn explore<'py>(
     py: Python<'py>,

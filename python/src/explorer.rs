@@ -229,7 +229,10 @@ impl Explorer {
 #[pymethods]
 impl Explorer {
     #[new]
-    #[pyo3(signature = (bounds, start, params=None, policy=None, seed=None, robot=None, sensor=None))]
+    #[pyo3(
+        signature = (bounds, start, params=None, policy=None, seed=None, robot=None, sensor=None),
+        text_signature = "(bounds, start, params=None, policy='nbv', seed=0, robot=None, sensor=None)"
+    )]
     fn new(
         bounds: &Bound<'_, PyAny>,
         start: &Bound<'_, PyAny>,
@@ -270,7 +273,10 @@ impl Explorer {
     /// ``params``, an explore params dict, with the simulator's odometry noise), so that
     /// a host loop over :class:`Sim` makes the same decisions as ``explore``.
     #[staticmethod]
-    #[pyo3(signature = (world=None, params=None, policy=None, seed=None))]
+    #[pyo3(
+        signature = (world=None, params=None, policy=None, seed=None),
+        text_signature = "(world=None, params=None, policy='nbv', seed=0)"
+    )]
     fn for_world(
         world: Option<&Bound<'_, PyAny>>,
         params: Option<&Bound<'_, PyAny>>,
@@ -306,7 +312,10 @@ impl Explorer {
     /// "stop_detail": text | None}``; ``replanned`` is set when a new goal was chosen
     /// this cycle. Bad input raises ``ValueError`` before anything is ingested. Releases
     /// the GIL.
-    #[pyo3(signature = (pose=None, odometry=None, covariance=None, observations=None, scan=None, dt=None))]
+    #[pyo3(
+        signature = (pose=None, odometry=None, covariance=None, observations=None, scan=None, dt=None),
+        text_signature = "($self, pose=None, odometry=None, covariance=None, observations=None, scan=None, dt=0.1)"
+    )]
     #[allow(clippy::too_many_arguments)]
     fn step<'py>(
         &self,

@@ -27,7 +27,10 @@ use crate::convert::{bad, command_err, from_py, internal, repr, to_count, to_py,
 /// ``elapsed_ms``. Runs without the GIL on a worker thread; Ctrl-C interrupts the wait
 /// (``KeyboardInterrupt``; the worker's result is discarded).
 #[pyfunction]
-#[pyo3(signature = (graph, method=None, max_factor_entries=None, max_cluster_entries=None))]
+#[pyo3(
+    signature = (graph, method=None, max_factor_entries=None, max_cluster_entries=None),
+    text_signature = "(graph, method='exact', max_factor_entries=None, max_cluster_entries=None)"
+)]
 pub fn propagate<'py>(
     py: Python<'py>,
     graph: &Bound<'py, PyAny>,

@@ -21,7 +21,10 @@ pub struct Sim {
 #[pymethods]
 impl Sim {
     #[new]
-    #[pyo3(signature = (world=None, seed=None, params=None))]
+    #[pyo3(
+        signature = (world=None, seed=None, params=None),
+        text_signature = "(world=None, seed=0, params=None)"
+    )]
     fn new(
         world: Option<&Bound<'_, PyAny>>,
         seed: Option<&Bound<'_, PyAny>>,

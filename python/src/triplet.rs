@@ -1,15 +1,18 @@
 //! `estimate_triplet`: `qexplore triplet estimate` from Python, through the same
 //! library function (`qexplore::commands::triplet`).
 
+use numpy::PyUntypedArrayMethods;
 use pyo3::prelude::*;
-use pyo3::types::PySequence;
+use pyo3::types::{PyMapping, PySequence};
 use qexplore::commands::triplet::{
     TripletInput, default_azimuth_noise, default_heading_noise, estimate_triplet as run,
     parse_method,
 };
 use qmap::estimate::{EstimatorParams, View};
 
-use crate::convert::{bad, command_err, from_py, given, repr, to_f64, to_py, to_str, to_u64};
+use crate::convert::{
+    array_f64, bad, command_err, from_py, given, repr, shape_text, to_f64, to_py, to_str, to_u64,
+};
 
 /// Estimate P(state of C in the AB frame) from camera views of landmarks A, B, C — the
 /// input and output of ``qexplore triplet estimate``.
@@ -26,7 +29,10 @@ use crate::convert::{bad, command_err, from_py, given, repr, to_f64, to_py, to_s
 /// ``elapsed_ms``. The same seed gives bit-identical numbers to the CLI. Releases the
 /// GIL while estimating.
 #[pyfunction]
-#[pyo3(signature = (views, azimuth_noise_deg=None, heading_noise_deg=None, method=None, seed=None, params=None))]
+#[pyo3(
+    signature = (views, azimuth_noise_deg=None, heading_noise_deg=None, method=None, seed=None, params=None),
+    text_signature = "(views, azimuth_noise_deg=2.0, heading_noise_deg=5.0, method='full', seed=0, params=None)"
+)]
 pub fn estimate_triplet<'py>(
     py: Python<'py>,
     views: &Bound<'py, PyAny>,
@@ -45,7 +51,33 @@ pub fn estimate_triplet<'py>(
     let mut vs: Vec<View> = Vec::new();
     for i in 0..seq.len()? {
         let item = seq.get_item(i)?;
-        vs.push(from_py(&item, &format!("views[{i}]"))?);
+        let name = format!("views[{i}]");
+        if item.cast::<PyMapping>().is_ok() {
+            vs.push(from_py(&item, &name)?);
+        } else {
+            let a = array_f64(&item, &name)?;
+            let v: Vec<f64> = a.as_array().iter().copied().collect();
+            match (a.shape(), v.as_slice()) {
+                ([3], &[a, b, c]) => vs.push(View {
+                    a,
+                    b,
+                    c,
+                    heading: None,
+                }),
+                ([4], &[a, b, c, h]) => vs.push(View {
+                    a,
+                    b,
+                    c,
+                    heading: Some(h),
+                }),
+                (shape, _) => {
+                    return Err(bad(format!(
+                        "{name} must be a dict {{a, b, c, heading}} or (a, b, c[, heading]), got shape {}",
+                        shape_text(shape)
+                    )));
+                }
+            }
+        }
     }
     let input = TripletInput {
         views: vs,
