@@ -207,3 +207,47 @@ pub fn propagate(
         elapsed_ms,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn distributions_are_checked_in_order() {
+        let u = vec![0.05; 20];
+        assert!(check_distribution("p", &u).is_ok());
+        let e = |p: &[f64]| check_distribution("p", p).unwrap_err().to_string();
+        assert_eq!(e(&u[..19]), "p has 19 values, expected 20");
+        let mut nan = u.clone();
+        nan[2] = f64::NAN;
+        assert_eq!(e(&nan), "p[2] is not a finite number");
+        let mut neg = u.clone();
+        neg[1] = -0.05;
+        neg[3] = 0.15;
+        assert_eq!(e(&neg), "p[1] is negative");
+        assert!(e(&[0.1; 20]).starts_with("p sums to 2"));
+    }
+
+    #[test]
+    fn graphs_name_the_faulty_node() {
+        let doc = |nodes: &str| -> GraphInput {
+            serde_json::from_str(&format!("{{\"nodes\": {nodes}}}")).unwrap()
+        };
+        let err = |g: &GraphInput| build_graph(g).unwrap_err().to_string();
+        assert_eq!(
+            err(&doc(r#"[{"id": [1, 1, 2]}]"#)),
+            "nodes[0].id [1, 1, 2] is degenerate: the three landmarks must be distinct"
+        );
+        assert_eq!(
+            err(&doc(r#"[{"id": [1, 2, 3]}, {"id": [1, 2, 3]}]"#)),
+            "nodes[1].id [1, 2, 3] is listed twice"
+        );
+        let g = build_graph(&doc(
+            r#"[{"id": [1, 2, 3]}, {"id": [2, 3, 4]}, {"id": [1, 2, 4]}]"#,
+        ))
+        .unwrap();
+        let out = propagate(&g, &Method::Greedy, "greedy", "g").unwrap();
+        assert_eq!((out.nodes, out.factors, out.marginals.len()), (3, 1, 3));
+        assert_eq!(out.iterations, None);
+    }
+}

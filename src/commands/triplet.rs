@@ -118,3 +118,50 @@ pub fn estimate_triplet(
         elapsed_ms,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn input(views: &str) -> TripletInput {
+        serde_json::from_str(&format!("{{\"views\": {views}}}")).unwrap()
+    }
+
+    #[test]
+    fn same_seed_same_estimate() {
+        let inp = input(
+            r#"[{"a": 0.6, "b": -0.4, "c": 0.1, "heading": 1.2}, {"a": 0.9, "b": -0.2, "c": 0.5}]"#,
+        );
+        assert_eq!((inp.azimuth_noise_deg, inp.heading_noise_deg), (2.0, 5.0));
+        for m in Method::ALL {
+            let a = estimate_triplet(&inp, m, 7).unwrap();
+            let b = estimate_triplet(&inp, m, 7).unwrap();
+            assert_eq!(a.distribution, b.distribution);
+            assert_eq!(a.camera_states.len(), 2);
+            assert_eq!(a.method, m.name());
+        }
+    }
+
+    #[test]
+    fn bad_input_is_named() {
+        let mut inp =
+            input(r#"[{"a": 0.6, "b": -0.4, "c": 0.1}, {"a": 0.9, "b": -0.2, "c": 0.5}]"#);
+        let e = estimate_triplet(&inp, Method::Fast, 0).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "views[0].heading is missing (needed to chain views[1])"
+        );
+        inp.views[0].heading = Some(1.0);
+        inp.azimuth_noise_deg = -1.0;
+        let e = estimate_triplet(&inp, Method::Fast, 0).unwrap_err();
+        assert!(matches!(e, CommandError::BadInput(_)));
+        assert_eq!(
+            e.to_string(),
+            "azimuth_noise_deg must be a finite number >= 0, got -1"
+        );
+        assert_eq!(
+            parse_method("slow").unwrap_err().to_string(),
+            "method: `slow` is not one of full, fast, baseline"
+        );
+    }
+}
