@@ -158,24 +158,27 @@ pub fn compose<'py>(
 ) -> PyResult<Bound<'py, PyAny>> {
     let (a1, a2) = (array_f64(p1, "p1")?, array_f64(p2, "p2")?);
     let (r1, r2) = (rows(&a1, "p1", 20)?, rows(&a2, "p2", 20)?);
-    let dist = |r: &Rows<'_>, name: &str, i: Option<usize>| {
-        let (field, v): (String, Vec<f64>) = match (r, i) {
-            (Rows::One(p), _) => (name.to_string(), p.clone()),
-            (Rows::Many(m), Some(i)) => (format!("{name}[{i}]"), m.row(i).to_vec()),
-            (Rows::Many(m), None) => (name.to_string(), m.row(0).to_vec()),
+    // Row `i` of an argument (a single distribution stands for every row).
+    let dist = |r: &Rows<'_>, name: &str, i: usize| {
+        let (field, v): (String, Vec<f64>) = match r {
+            Rows::One(p) => (name.to_string(), p.clone()),
+            Rows::Many(m) if i < m.nrows() => (format!("{name}[{i}]"), m.row(i).to_vec()),
+            Rows::Many(m) => {
+                return Err(internal(format!("{name}: row {i} of {}", m.nrows())));
+            }
         };
         check_distribution(&field, &v).map_err(command_err)
     };
     let table = default_table();
     match common_rows(&[("p1", &r1), ("p2", &r2)])? {
         None => {
-            let d = table.compose(&dist(&r1, "p1", None)?, &dist(&r2, "p2", None)?);
+            let d = table.compose(&dist(&r1, "p1", 0)?, &dist(&r2, "p2", 0)?);
             Ok(PyArray1::from_slice(py, d.probs()).into_any())
         }
         Some(n) => {
             let mut out = Vec::with_capacity(n * 20);
             for i in 0..n {
-                let d = table.compose(&dist(&r1, "p1", Some(i))?, &dist(&r2, "p2", Some(i))?);
+                let d = table.compose(&dist(&r1, "p1", i)?, &dist(&r2, "p2", i)?);
                 out.extend_from_slice(d.probs());
             }
             let arr = numpy::ndarray::Array2::from_shape_vec((n, 20), out)

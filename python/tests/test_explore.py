@@ -145,7 +145,10 @@ def test_releases_the_gil_and_ctrl_c_interrupts():
     assert len(marks) == 5  # the stopping decision reports itself too
     assert max(b - a for a, b in zip(marks, marks[1:])) > 1000, marks
 
-    # SIGINT (Ctrl-C) to the main thread stops a run between decisions.
+    # SIGINT (Ctrl-C) to the main thread stops a run between decisions. Python's own
+    # handler is installed for the test: a process started in the background (as CI
+    # may be) inherits SIGINT ignored, and then Python installs none.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     timer = threading.Timer(0.5, lambda: os.kill(os.getpid(), signal.SIGINT))
     timer.start()
     try:
@@ -153,3 +156,4 @@ def test_releases_the_gil_and_ctrl_c_interrupts():
             q.explore("office", seed=1)
     finally:
         timer.cancel()
+        signal.signal(signal.SIGINT, previous)
