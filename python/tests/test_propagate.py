@@ -107,3 +107,24 @@ def test_errors_are_the_clis(cli, tmp_path):
         q.propagate(42)
     with pytest.raises(ValueError, match="graph: unknown field `edges`"):
         q.propagate({"edges": []})
+
+
+def test_ctrl_c_interrupts_a_long_propagation():
+    import os
+    import signal
+    import threading
+
+    rng = np.random.default_rng(0)
+    ids = [list(t) for t in itertools.combinations(range(1, 18), 3)]
+    nodes = [{"id": t, "prior": list(rng.dirichlet(np.ones(20))) if i % 3 == 0 else None}
+             for i, t in enumerate(ids)]
+    # Python's own SIGINT handler (a background process inherits SIGINT ignored).
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    timer = threading.Timer(0.2, lambda: os.kill(os.getpid(), signal.SIGINT))
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            q.propagate({"nodes": nodes}, method="bp")
+    finally:
+        timer.cancel()
+        signal.signal(signal.SIGINT, previous)
