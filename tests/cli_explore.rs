@@ -150,7 +150,17 @@ fn short_explore_writes_consistent_outputs() {
     );
     let summary = json(&res);
     assert_eq!(summary["policy"], "frontier");
-    assert_eq!(files_in(&out), vec!["map.png", "map.svg", "run.json"]);
+    assert_eq!(
+        files_in(&out),
+        vec!["map.pgm", "map.png", "map.svg", "map.yaml", "run.json"]
+    );
+    // The robot's own map reloads as a map_server world.
+    let (_, raster) = eval::mapserver::read_map_server(&out.join("map.yaml")).unwrap();
+    let [free, occupied, unknown] = raster.counts();
+    assert!(
+        free > 0 && occupied > 0 && unknown > 0,
+        "{free} {occupied} {unknown}"
+    );
     let rec: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
     for k in [

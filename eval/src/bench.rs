@@ -37,6 +37,10 @@ pub struct BenchRun {
     pub landmarks_observed: usize,
     /// Landmarks in the world.
     pub landmarks_total: usize,
+    /// Landmarks some reachable pose sees (`reach::reachable_landmarks`, 0.1 m grid).
+    pub landmarks_reachable: usize,
+    /// Of those, the fraction seen (1 when none is reachable).
+    pub reachable_seen_fraction: f64,
     /// Canonical triplets observed.
     pub triplets_observed: usize,
     /// Canonical triplets with any estimate.
@@ -68,6 +72,12 @@ impl BenchRun {
     pub fn from_record(world: &World, rec: &RunRecord) -> BenchRun {
         let traj = rec.trajectory_poses();
         let f = &rec.final_score;
+        let reachable =
+            crate::reach::reachable_landmarks(world, world.robot.radius, 0.1).unwrap_or_default();
+        let seen_reachable = reachable
+            .iter()
+            .filter(|id| rec.landmarks_observed.contains(id))
+            .count();
         let mut curve: Vec<(f64, f64, f64)> = rec
             .steps
             .iter()
@@ -83,6 +93,12 @@ impl BenchRun {
             audited_collisions: audit_collisions(world, &traj).len(),
             landmarks_observed: rec.landmarks_observed.len(),
             landmarks_total: world.landmarks.len(),
+            landmarks_reachable: reachable.len(),
+            reachable_seen_fraction: if reachable.is_empty() {
+                1.0
+            } else {
+                seen_reachable as f64 / reachable.len() as f64
+            },
             triplets_observed: f.triplets_observed,
             triplets_estimated: f.triplets_estimated,
             triplets_total: f.triplets_total,
@@ -158,6 +174,61 @@ pub fn median(v: &[f64]) -> Option<f64> {
     } else {
         0.5 * (s[n / 2 - 1] + s[n / 2])
     })
+}
+
+/// A run of the bench that failed, and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BenchFailure {
+    /// World name.
+    pub world: String,
+    /// Policy name.
+    pub policy: String,
+    /// Seed.
+    pub seed: u64,
+    /// The error.
+    pub error: String,
+}
+
+/// Run every `(world, policy, seed)` in parallel, keeping going past a failed run: the
+/// finished runs and the failures, each in a deterministic order (world, policy, seed as
+/// given).
+pub fn run_bench_all(
+    worlds: &[World],
+    policies: &[PolicyKind],
+    seeds: &[u64],
+    params: &ExploreParams,
+) -> (Vec<BenchRun>, Vec<BenchFailure>) {
+    let mut jobs = Vec::new();
+    for (wi, _) in worlds.iter().enumerate() {
+        for &p in policies {
+            for &s in seeds {
+                jobs.push((wi, p, s));
+            }
+        }
+    }
+    let results: Vec<Result<BenchRun, BenchFailure>> = jobs
+        .par_iter()
+        .map(|&(wi, p, s)| {
+            let w = &worlds[wi];
+            run_exploration(w, p, s, params, &mut |_| {})
+                .map(|rec| BenchRun::from_record(w, &rec))
+                .map_err(|e| BenchFailure {
+                    world: w.name.clone(),
+                    policy: p.name().to_string(),
+                    seed: s,
+                    error: e.to_string(),
+                })
+        })
+        .collect();
+    let mut runs = Vec::new();
+    let mut failures = Vec::new();
+    for r in results {
+        match r {
+            Ok(b) => runs.push(b),
+            Err(f) => failures.push(f),
+        }
+    }
+    (runs, failures)
 }
 
 /// Run every `(world, policy, seed)` in parallel. Results in a deterministic order

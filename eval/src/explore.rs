@@ -229,6 +229,36 @@ pub fn run_with_policy(
     params: &ExploreParams,
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<RunRecord, EvalError> {
+    explore_with_map(world, policy, seed, params, progress).map(|(rec, _)| rec)
+}
+
+/// The robot's own map at the end of a run: what it scanned and the surfaces it
+/// extracted, in the map frame (its estimates, not the truth).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotMap {
+    /// The map frame's extent.
+    pub bounds: [f64; 4],
+    /// Coverage-grid cell (m).
+    pub cell: f64,
+    /// Centres of the cells a beam passed through.
+    pub free_cells: Vec<[f64; 2]>,
+    /// Known obstacle surfaces.
+    pub segments: Vec<([f64; 2], [f64; 2])>,
+    /// Landmark cylinders at their estimates `(centre, radius)`.
+    pub landmarks: Vec<([f64; 2], f64)>,
+}
+
+/// [`run_with_policy`], also returning the robot's own map.
+///
+/// # Errors
+/// As [`run_exploration`].
+pub fn explore_with_map(
+    world: &World,
+    policy: Box<dyn Policy>,
+    seed: u64,
+    params: &ExploreParams,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<(RunRecord, RobotMap), EvalError> {
     params.validate()?;
     world.validate()?;
     let started = Instant::now();
@@ -285,7 +315,19 @@ pub fn run_with_policy(
         .iter()
         .map(|p| [p.x, p.y, p.theta])
         .collect();
-    Ok(RunRecord {
+    let robot_map = RobotMap {
+        bounds: world.bounds,
+        cell: params.core.coverage_cell,
+        free_cells: ex.coverage().free_cells(),
+        segments: ex.surfaces().edges().iter().map(|e| (e.a, e.b)).collect(),
+        landmarks: ex
+            .belief()
+            .landmarks()
+            .into_iter()
+            .map(|(_, p)| (p, params.core.landmark_radius))
+            .collect(),
+    };
+    let record = RunRecord {
         world: world.name.clone(),
         policy: name,
         seed,
@@ -304,5 +346,6 @@ pub fn run_with_policy(
         tfg_edges: ex.surfaces().edges(),
         tfg_vertices: ex.surfaces().vertex_count(),
         elapsed_ms: started.elapsed().as_secs_f64() * 1000.0,
-    })
+    };
+    Ok((record, robot_map))
 }

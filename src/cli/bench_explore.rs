@@ -10,7 +10,9 @@ use std::time::Instant;
 
 use super::explore::{load_params, load_world, parse_policy, prepare_out_dir, write_outputs};
 use super::{CliError, CliResult, emit_json};
-use eval::bench::{BenchRun, isc_ratio_at_equal_length, mean_curves, median, run_bench};
+use eval::bench::{
+    BenchFailure, BenchRun, isc_ratio_at_equal_length, mean_curves, median, run_bench_all,
+};
 use eval::explore::PolicyKind;
 use eval::plot::bench_svg;
 use eval::world::World;
@@ -19,9 +21,27 @@ use serde::Serialize;
 /// Arguments of this subcommand.
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Comma-separated worlds (built-in names or files). Default: every built-in world.
+    /// Comma-separated worlds (built-in names, files or `gen:KIND:SEED[:SIZE]`).
+    /// Default: every built-in world (unless `--generated` or `--world` is given).
     #[arg(long, value_delimiter = ',')]
     pub worlds: Option<Vec<String>>,
+    /// One more world: `--world` (any world spec or a map_server `.yaml`) with
+    /// `--landmarks` and `--start`.
+    #[command(flatten)]
+    pub world: super::world_arg::WorldArgs,
+    /// Generated worlds: N per kind (world seeds `--world-seed` .. +N, sizes spread
+    /// evenly over `--sizes`).
+    #[arg(long)]
+    pub generated: Option<u64>,
+    /// Kinds of generated worlds (default: all six).
+    #[arg(long, value_delimiter = ',')]
+    pub kinds: Option<Vec<String>>,
+    /// Sizes of generated worlds: MIN,MAX (m).
+    #[arg(long, value_delimiter = ',', default_value = "10,30")]
+    pub sizes: Vec<f64>,
+    /// First world seed of the generated worlds.
+    #[arg(long, default_value_t = 100)]
+    pub world_seed: u64,
     /// Number of seeds per world and policy (seeds 0..N).
     #[arg(long, default_value_t = 3)]
     pub seeds: u64,
@@ -49,6 +69,8 @@ struct Group {
     collisions: usize,
     audited_collisions: usize,
     landmarks_observed_fraction: f64,
+    reachable_seen_median: f64,
+    reachable_seen_min: f64,
     triplets_observed: f64,
     observed_accuracy: f64,
     map_accuracy: f64,
@@ -76,6 +98,7 @@ struct Output {
     nbv_vs_frontier_median_ratio: Option<f64>,
     planning_median_ms_all_nbv: Option<f64>,
     runs: Vec<BenchRun>,
+    failures: Vec<BenchFailure>,
     machine: String,
     elapsed_ms: f64,
 }
@@ -101,9 +124,60 @@ fn machine() -> String {
     )
 }
 
+/// The generated worlds of `--generated N`: per kind, world seeds `world_seed..+N` with
+/// sizes spread evenly over `--sizes`.
+fn generated_worlds(args: &Args, n: u64) -> Result<Vec<World>, CliError> {
+    use eval::worldgen::{WorldKind, generate};
+    if n == 0 {
+        return Err(CliError::bad("--generated: must be at least 1"));
+    }
+    let kinds: Vec<WorldKind> = match &args.kinds {
+        None => WorldKind::ALL.to_vec(),
+        Some(list) => list
+            .iter()
+            .map(|k| {
+                k.parse()
+                    .map_err(|e| CliError::bad(format!("--kinds: {e}")))
+            })
+            .collect::<Result<_, _>>()?,
+    };
+    let (lo, hi) = match args.sizes.as_slice() {
+        [a, b] if a.is_finite() && b.is_finite() && a <= b => (*a, *b),
+        _ => return Err(CliError::bad("--sizes: expected MIN,MAX with MIN <= MAX")),
+    };
+    let mut out = Vec::new();
+    for k in kinds {
+        for i in 0..n {
+            let size = if n == 1 {
+                lo
+            } else {
+                lo + (hi - lo) * i as f64 / (n - 1) as f64
+            };
+            let seed = args.world_seed + i;
+            out.push(
+                generate(k, seed, Some(size))
+                    .map_err(|e| CliError::bad(format!("--generated ({k} seed {seed}): {e}")))?,
+            );
+        }
+    }
+    Ok(out)
+}
+
+/// The group a world's runs are summarised under: a generated world's kind, else the
+/// world itself.
+fn group_of(world: &str) -> String {
+    match world.split_once("-s") {
+        Some((k, _)) if k.parse::<eval::worldgen::WorldKind>().is_ok() => {
+            format!("{k} (generated)")
+        }
+        _ => world.to_string(),
+    }
+}
+
 /// Run the subcommand.
 pub fn run(args: Args) -> CliResult {
-    let worlds: Vec<World> = match &args.worlds {
+    let mut worlds: Vec<World> = match &args.worlds {
+        None if args.generated.is_some() || args.world.world.is_some() => Vec::new(),
         None => World::builtin_names()
             .iter()
             .map(|n| load_world(Some(n)))
@@ -113,6 +187,12 @@ pub fn run(args: Args) -> CliResult {
             .map(|n| load_world(Some(n)))
             .collect::<Result<_, _>>()?,
     };
+    if args.world.world.is_some() {
+        worlds.push(args.world.load()?);
+    }
+    if let Some(n) = args.generated {
+        worlds.extend(generated_worlds(&args, n)?);
+    }
     if worlds.is_empty() {
         return Err(CliError::bad("--worlds: no world given"));
     }
@@ -136,19 +216,23 @@ pub fn run(args: Args) -> CliResult {
     prepare_out_dir(&args.out)?;
     let seeds: Vec<u64> = (0..args.seeds).collect();
     let started = Instant::now();
-    let runs = run_bench(&worlds, &policies, &seeds, &params)
-        .map_err(|e| CliError::Internal(anyhow::anyhow!("{e}")))?;
+    // A failed run is reported (and makes the command exit 1 at the end), not a reason
+    // to throw away the others.
+    let (runs, failures) = run_bench_all(&worlds, &policies, &seeds, &params);
 
     let mut groups = Vec::new();
     for p in &policies {
-        for w in worlds
-            .iter()
-            .map(|w| w.name.clone())
-            .chain(["all".to_string()])
-        {
+        let mut names: Vec<String> = Vec::new();
+        for w in &worlds {
+            let g = group_of(&w.name);
+            if !names.contains(&g) {
+                names.push(g);
+            }
+        }
+        for w in names.into_iter().chain(["all".to_string()]) {
             let g: Vec<&BenchRun> = runs
                 .iter()
-                .filter(|r| r.policy == p.name() && (w == "all" || r.world == w))
+                .filter(|r| r.policy == p.name() && (w == "all" || group_of(&r.world) == w))
                 .collect();
             if g.is_empty() {
                 continue;
@@ -164,6 +248,16 @@ pub fn run(args: Args) -> CliResult {
                     g.iter()
                         .map(|r| r.landmarks_observed as f64 / r.landmarks_total.max(1) as f64),
                 ),
+                reachable_seen_median: median(
+                    &g.iter()
+                        .map(|r| r.reachable_seen_fraction)
+                        .collect::<Vec<_>>(),
+                )
+                .unwrap_or(0.0),
+                reachable_seen_min: g
+                    .iter()
+                    .map(|r| r.reachable_seen_fraction)
+                    .fold(f64::INFINITY, f64::min),
                 triplets_observed: mean(g.iter().map(|r| r.triplets_observed as f64)),
                 observed_accuracy: mean(g.iter().map(|r| r.observed_accuracy)),
                 map_accuracy: mean(g.iter().map(|r| r.map_accuracy)),
@@ -200,17 +294,23 @@ pub fn run(args: Args) -> CliResult {
         .collect();
 
     let mut table = String::new();
+    for f in &failures {
+        table.push_str(&format!(
+            "FAILED: {} / {} / seed {}: {}\n",
+            f.world, f.policy, f.seed, f.error
+        ));
+    }
     table.push_str(&format!(
         "qexplore bench explore — {} world(s) × {} seed(s), machine: {}\n\n",
         worlds.len(),
         args.seeds,
         machine()
     ));
-    table.push_str("| policy | world | runs | path (m) | collisions (audited) | landmarks seen | observed triplets | observed acc. | map acc. | mean ISC | planning median (ms) |\n");
-    table.push_str("|---|---|---|---|---|---|---|---|---|---|---|\n");
+    table.push_str("| policy | world | runs | path (m) | collisions (audited) | landmarks seen | of reachable: median (min) | observed triplets | observed acc. | map acc. | mean ISC | planning median (ms) |\n");
+    table.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for g in &groups {
         table.push_str(&format!(
-            "| {} | {} | {} | {:.1} | {} ({}) | {:.0}% | {:.0} | {:.3} | {:.3} | {:.3} | {:.1} |\n",
+            "| {} | {} | {} | {:.1} | {} ({}) | {:.0}% | {:.3} ({:.3}) | {:.0} | {:.3} | {:.3} | {:.3} | {:.1} |\n",
             g.policy,
             g.world,
             g.runs,
@@ -218,6 +318,8 @@ pub fn run(args: Args) -> CliResult {
             g.collisions,
             g.audited_collisions,
             100.0 * g.landmarks_observed_fraction,
+            g.reachable_seen_median,
+            g.reachable_seen_min,
             g.triplets_observed,
             g.observed_accuracy,
             g.map_accuracy,
@@ -262,6 +364,7 @@ pub fn run(args: Args) -> CliResult {
         nbv_vs_frontier: ratios,
         planning_median_ms_all_nbv: median(&nbv_planning),
         runs,
+        failures: failures.clone(),
         machine: machine(),
         elapsed_ms: started.elapsed().as_secs_f64() * 1000.0,
     };
@@ -275,5 +378,16 @@ pub fn run(args: Args) -> CliResult {
         ],
     )?;
     eprint!("{table}");
-    emit_json(&out)
+    emit_json(&out)?;
+    if let Some(f) = failures.first() {
+        return Err(CliError::Internal(anyhow::anyhow!(
+            "{} run(s) failed; first: {} / {} / seed {}: {}",
+            failures.len(),
+            f.world,
+            f.policy,
+            f.seed,
+            f.error
+        )));
+    }
+    Ok(())
 }
