@@ -88,7 +88,7 @@ def estimate_triplet(
     ``views``: ``[{"a": φA, "b": φB, "c": φC, "heading": ψ}, ...]`` (radians; ``heading``
     required on every view but the last). ``method``: ``"full"``, ``"fast"`` or
     ``"baseline"``. Returns ``{"distribution": [20], "map_state", "method",
-    "camera_states": [[20], ...], "hypotheses", "elapsed_ms"}``, bit-identical to the CLI
+    "camera_states": [[20], ...], "hypotheses", "views_used", "widened", "fallback", "elapsed_ms"}``, bit-identical to the CLI
     for the same seed (apart from ``elapsed_ms``).
     """
 
