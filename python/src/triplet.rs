@@ -26,7 +26,7 @@ use crate::convert::{
 ///
 /// Returns the CLI's document as a dict: ``distribution`` (20 floats), ``map_state``,
 /// ``method``, ``camera_states`` (one list of 20 per view), ``hypotheses``,
-/// ``elapsed_ms``. The same seed gives bit-identical numbers to the CLI. Releases the
+/// ``views_used``, ``widened``, ``fallback``, ``elapsed_ms``. The same seed gives bit-identical numbers to the CLI. Releases the
 /// GIL while estimating.
 #[pyfunction]
 #[pyo3(
