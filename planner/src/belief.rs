@@ -388,23 +388,8 @@ impl Belief {
         let ph = self.cov.columns(0, 3).into_owned();
         let s = self.cov.view((0, 0), (3, 3)).into_owned()
             + DMatrix::from_column_slice(3, 3, cov.as_slice());
-        let s_inv = s
-            .cholesky()
-            .ok_or_else(|| PlannerError::NotPositiveDefinite("pose innovation covariance".into()))?
-            .inverse();
-        let d2 = (nu.transpose() * &s_inv * &nu)[(0, 0)];
-        if self.params.gate > 0.0 && d2 > self.params.gate {
-            return Ok(false);
-        }
-        let k = &ph * &s_inv;
-        self.mean += &k * &nu;
-        self.mean[2] = wrap_angle(self.mean[2]);
-        let hp = ph.transpose();
-        self.cov -= &k * hp;
-        let p = &self.cov;
-        self.cov = (p + p.transpose()) * 0.5;
         debug_assert_eq!(self.cov.nrows(), n);
-        Ok(true)
+        self.gated_update(&ph, s, &nu, "pose innovation covariance")
     }
 
     /// Apply one cycle's detections (in input order). Unknown landmarks with a range are
@@ -476,22 +461,31 @@ impl Belief {
         let rmat = DMatrix::from_diagonal(&DVector::from_vec(rdiag));
         let ph = &self.cov * h.transpose();
         let s = &h * &ph + &rmat;
+        self.gated_update(&ph, s, &DVector::from_vec(innov), "innovation covariance")
+    }
+
+    /// The gated EKF correction shared by every update: with `ph` = P Hᵀ, the innovation
+    /// covariance `s` and the innovation `nu`, apply x ← x + K ν and P ← P − K (H P)
+    /// (symmetrised) unless ν's χ² exceeds the gate (then `false`). O(n²·rows).
+    fn gated_update(
+        &mut self,
+        ph: &DMatrix<f64>,
+        s: DMatrix<f64>,
+        nu: &DVector<f64>,
+        what: &str,
+    ) -> Result<bool, PlannerError> {
         let s_inv = s
-            .clone()
             .cholesky()
-            .ok_or_else(|| PlannerError::NotPositiveDefinite("innovation covariance".into()))?
+            .ok_or_else(|| PlannerError::NotPositiveDefinite(what.into()))?
             .inverse();
-        let nu = DVector::from_vec(innov);
-        let d2 = (nu.transpose() * &s_inv * &nu)[(0, 0)];
+        let d2 = (nu.transpose() * &s_inv * nu)[(0, 0)];
         if self.params.gate > 0.0 && d2 > self.params.gate {
             return Ok(false);
         }
-        let k = &ph * &s_inv;
-        self.mean += &k * &nu;
+        let k = ph * &s_inv;
+        self.mean += &k * nu;
         self.mean[2] = wrap_angle(self.mean[2]);
-        // P ← P − K (H P), symmetrised: O(n²·rows).
-        let hp_full = ph.transpose();
-        self.cov -= &k * hp_full;
+        self.cov -= &k * ph.transpose();
         let p = &self.cov;
         self.cov = (p + p.transpose()) * 0.5;
         Ok(true)
