@@ -107,9 +107,15 @@ def propagate(
     Without the GIL; Ctrl-C raises ``KeyboardInterrupt``.
     """
 
-def load_world(path_or_name: Union[str, "PathLike[str]", "World", Mapping[str, Any]]) -> "World":
+def load_world(
+    path_or_name: Union[str, "PathLike[str]", "World", Mapping[str, Any]],
+    landmarks: Union[str, "PathLike[str]", None] = None,
+    start: Optional[Sequence[float]] = None,
+) -> "World":
     """A built-in world (``arena``, ``office``, ``field``), a generated one
-    (``gen:KIND:SEED[:SIZE]``) or a world file by path."""
+    (``gen:KIND:SEED[:SIZE]``), a world file by path, or a ROS map_server ``map.yaml``
+    with ``start = (x, y, theta)`` and a ``landmarks`` file (JSON list of ``{"id", "x",
+    "y", "radius"}``), as the CLI's ``--world``, ``--landmarks``, ``--start``."""
 
 def generate_world(
     kind: str,

@@ -8,7 +8,7 @@ use pyo3::types::{PyDict, PyList, PyString};
 use qmap::qualmap::{Estimate, Source};
 
 use crate::convert::{
-    bad, from_py, internal, matrix, repr, rows_array, to_f64, to_py, to_str, to_u64,
+    bad, from_py, given, internal, matrix, repr, rows_array, to_f64, to_py, to_str, to_u64, vector,
 };
 
 /// Triplet ids `(N, 3)` and their states `(N,)`.
@@ -224,7 +224,14 @@ pub fn world_arg(obj: Option<&Bound<'_, PyAny>>) -> PyResult<eval::world::World>
         let path: std::path::PathBuf = obj
             .extract()
             .map_err(|_| bad(format!("world: not a path: {}", repr(obj))))?;
-        return load_spec(&path.to_string_lossy());
+        let spec = path.to_string_lossy();
+        if eval::mapserver::is_map_yaml(&spec) {
+            return Err(bad(format!(
+                "world {spec}: a map_server map needs start (x, y, theta): load it with \
+                 load_world(path, landmarks=..., start=...)"
+            )));
+        }
+        return load_spec(&spec);
     }
     Err(bad(format!(
         "world must be a World, a name, a path or a dict, got {}",
@@ -233,17 +240,77 @@ pub fn world_arg(obj: Option<&Bound<'_, PyAny>>) -> PyResult<eval::world::World>
 }
 
 /// Load a world: a built-in world by name (``arena``, ``office``, ``field``), a
-/// generated one by spec (``gen:KIND:SEED[:SIZE]``, e.g. ``gen:maze:3:20``), or a world
-/// file (JSON) by path. Raises ``ValueError`` naming the fault (unknown name, missing
-/// file, invalid field).
+/// generated one by spec (``gen:KIND:SEED[:SIZE]``, e.g. ``gen:maze:3:20``), a world
+/// file (JSON) by path, or a ROS map_server map (``map.yaml`` and its image) with the
+/// ``start`` pose ``(x, y, theta)`` and the ``landmarks`` file (a JSON list of ``{"id",
+/// "x", "y", "radius"}``), as the CLI's ``--world``, ``--landmarks`` and ``--start``;
+/// ``landmarks`` and ``start`` also replace those of any other world. Raises
+/// ``ValueError`` naming the fault (unknown name, missing file, invalid field).
 #[pyfunction]
-pub fn load_world(path_or_name: &Bound<'_, PyAny>) -> PyResult<World> {
+#[pyo3(signature = (path_or_name, landmarks=None, start=None))]
+pub fn load_world(
+    path_or_name: &Bound<'_, PyAny>,
+    landmarks: Option<&Bound<'_, PyAny>>,
+    start: Option<&Bound<'_, PyAny>>,
+) -> PyResult<World> {
+    use eval::mapserver::{is_map_yaml, load_landmarks, map_world};
     if path_or_name.is_none() {
         return Err(bad(
             "world None: give a built-in name, a gen: spec or a path",
         ));
     }
-    world_arg(Some(path_or_name)).map(|w| World { inner: w })
+    let landmarks: Option<std::path::PathBuf> = match given(landmarks) {
+        Some(l) => Some(
+            l.extract()
+                .map_err(|_| bad(format!("landmarks must be a file path, got {}", repr(l))))?,
+        ),
+        None => None,
+    };
+    let start = match given(start) {
+        Some(s) => {
+            let v = vector(s, "start", 3)?;
+            Some(eval::world::Pose {
+                x: v[0],
+                y: v[1],
+                theta: v[2],
+            })
+        }
+        None => None,
+    };
+    let spec = path_or_name
+        .extract::<std::path::PathBuf>()
+        .ok()
+        .map(|p| p.to_string_lossy().into_owned())
+        .filter(|s| is_map_yaml(s));
+    if let Some(spec) = spec {
+        let Some(pose) = start else {
+            return Err(bad(format!(
+                "world {spec}: a map_server map needs start (x, y, theta)"
+            )));
+        };
+        return map_world(std::path::Path::new(&spec), landmarks.as_deref(), pose)
+            .map(|w| World { inner: w })
+            .map_err(|e| bad(format!("world: {e}")));
+    }
+    let mut w = world_arg(Some(path_or_name))?;
+    if landmarks.is_none() && start.is_none() {
+        return Ok(World { inner: w });
+    }
+    if let Some(p) = &landmarks {
+        w.landmarks = load_landmarks(p).map_err(|e| bad(format!("landmarks: {e}")))?;
+    }
+    if let Some(p) = start {
+        w.start = p;
+    }
+    w.validate().map_err(|e| {
+        let opts = match &landmarks {
+            Some(p) if start.is_some() => format!("landmarks {} / start", p.display()),
+            Some(p) => format!("landmarks {}", p.display()),
+            None => "start".to_string(),
+        };
+        bad(format!("{opts}: {e}"))
+    })?;
+    Ok(World { inner: w })
 }
 
 /// Generate a connected world of ``kind`` (``maze``, ``rooms``, ``loop``,

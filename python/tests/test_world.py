@@ -104,3 +104,37 @@ def test_world_errors(cli, tmp_path):
         q.generate_world("maze", -3)
     with pytest.raises(ValueError, match="params: unknown field"):
         q.generate_world("maze", 1, params={"walls": 3})
+
+
+def test_map_server_worlds_are_the_clis(cli, tmp_path):
+    # The office as a ROS map_server map (map.yaml + image) and a landmarks file.
+    d = tmp_path / "map"
+    doc = cli.json(["export", "map", "--world", "office", "--out", d])
+    office = q.load_world("office")
+    start = office.start
+    start_arg = ",".join(repr(v) for v in start)
+    w = q.load_world(doc["yaml"], landmarks=doc["landmarks"], start=start)
+    assert w.start == start
+    assert np.array_equal(w.landmark_ids, office.landmark_ids)
+    want = tmp_path / "cli"
+    p = cli.run(["explore", "--world", doc["yaml"], "--landmarks", doc["landmarks"],
+                 f"--start={start_arg}", "--max-steps", "3", "--out", want])
+    assert p.returncode == 0, p.stderr
+    rec = q.explore(w, max_steps=3)
+    from conftest import strip_ms
+    assert strip_ms(rec) == strip_ms(json.loads((want / "run.json").read_text()))
+    # Landmarks and start replace those of another world too.
+    moved = q.load_world("office", start=(start[0], start[1], 1.0))
+    assert moved.start == (start[0], start[1], 1.0)
+    # Errors: the CLI's messages with the flags written as arguments.
+    want = cli.error(["explore", "--world", doc["yaml"], "--out", tmp_path / "o"])
+    with pytest.raises(ValueError) as e:
+        q.load_world(doc["yaml"])
+    assert str(e.value) == as_python_message(want).replace("--start X,Y,THETA",
+                                                           "start (x, y, theta)")
+    with pytest.raises(ValueError, match="needs start"):
+        q.explore(doc["yaml"])
+    with pytest.raises(ValueError, match=r"start must have shape \(3,\)"):
+        q.load_world(doc["yaml"], start=(1, 2))
+    with pytest.raises(ValueError, match="landmarks: "):
+        q.load_world("office", landmarks=tmp_path / "missing.json")
