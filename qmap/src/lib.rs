@@ -94,9 +94,12 @@ pub mod edc;
 pub mod error;
 pub mod estimate;
 pub mod geometry;
+pub mod gold;
 pub mod graph;
 pub mod metrics;
 pub mod perm;
 pub mod propagate;
 pub mod qualmap;
 pub mod refine;
+#[cfg(feature = "testing")]
+pub mod testing;

@@ -54,6 +54,12 @@ pub struct TripletOutput {
     pub camera_states: Vec<Dist>,
     /// Hypotheses the estimator kept.
     pub hypotheses: usize,
+    /// Views the distribution rests on (all, unless a fallback left some out).
+    pub views_used: Vec<usize>,
+    /// Whether the tolerances had to be widened.
+    pub widened: bool,
+    /// `null`, `"widened"`, `"fewer_views"` or `"prior"`.
+    pub fallback: Option<qmap::estimate::Fallback>,
     /// Wall time of the estimation (ms).
     pub elapsed_ms: f64,
 }
@@ -115,6 +121,9 @@ pub fn estimate_triplet(
         method: method.name(),
         camera_states: e.camera_states,
         hypotheses: e.hypotheses,
+        views_used: e.views_used,
+        widened: e.widened,
+        fallback: e.fallback,
         elapsed_ms,
     })
 }
