@@ -1,4 +1,5 @@
-//! The `qexplore` command-line tool. See `INTERFACE.md` for the contract.
+//! The `qexplore` command-line tool. Its contract (commands, flags, files, exit codes)
+//! is `docs/cli.md`.
 
 mod cli;
 

@@ -1,6 +1,6 @@
 //! # eval — simulator, worlds, exploration runs, baselines and reports
 //!
-//! - [`world`]: the JSON world format of `INTERFACE.md` (bounds as walls, polygonal
+//! - [`world`]: the JSON world format of `docs/cli.md` (bounds as walls, polygonal
 //!   obstacles, cylindrical landmarks, start pose, robot and sensor), validated so that
 //!   every error names its field; built-in worlds `arena` (default), `office`, `field`.
 //! - [`worldgen`]: seeded generated worlds (`maze`, `rooms`, `loop`, `corridor`,
@@ -15,17 +15,17 @@
 //!   off: a depth camera) and a range scanner, all seeded (`ChaCha8Rng`).
 //! - [`geom`]: independent exact planar geometry used to validate worlds and to audit
 //!   trajectories for collisions.
-//! - [`explore`]: the closed loop — simulator → EKF belief (`planner::belief`) →
-//!   keyframe views pooled per canonical triplet, a spread-out subset of them solved
-//!   jointly — azimuths, ranges and the filter's keyframe poses as priors — with its
-//!   Laplace posterior ([`qualmap`], `qmap::refine::refine_triplet_posed`) and greedy
-//!   composition to unseen triplets
-//!   (`qmap::graph`) → obstacle surfaces from scans ([`surfaces`]) and a coverage grid
-//!   ([`coverage`]) → a [`explore::Policy`] decision (`nbv` = `planner::nbv` in [`nbv`];
-//!   `frontier`; `random`) → PRM path (`topo_graph::prm`) → regulated pure pursuit
-//!   (`planner::pursuit`) guarded by a reactive scan check → simulator; a robot whose
-//!   paths keep being refused backs away from the nearest surface, and a goal reached a
-//!   second time is not offered again.
+//! - [`explore`]: the simulator as a host of the exploration core
+//!   (`planner::explorer::Explorer`), which closes the loop — odometry, detections and
+//!   scans → EKF belief (`planner::belief`) → keyframe views pooled per canonical
+//!   triplet, a spread-out subset of them solved jointly (azimuths, ranges and the
+//!   filter's keyframe poses as priors) with its Laplace posterior (`qmap::qualmap`,
+//!   `qmap::refine::refine_triplet_posed`) and greedy composition to unseen triplets
+//!   (`qmap::graph`) → obstacle surfaces from scans (`topo_graph::surfaces`) and a
+//!   coverage grid (`topo_graph::coverage`) → a [`explore::Policy`] decision (`nbv` =
+//!   `planner::nbv`; `frontier`; `random`) → PRM path (`topo_graph::prm`) → regulated
+//!   pure pursuit (`planner::pursuit`) guarded by a reactive scan check → simulator. The
+//!   host scores the map against the truth through an observer; the core never sees it.
 //! - [`record`]: `run.json` and scoring on canonical triplets (a < b < c, AB:C) against
 //!   the truth `qmap::edc::classify` of the world's landmark centres; [`plot`]: the map
 //!   picture (SVG, text-free PNG) and the benchmark plot; [`mod@bench`]: policies × worlds ×

@@ -54,11 +54,10 @@
 //!   propagated along the commands, plus the floors) — and, with `range-bearing`, the
 //!   ranges.
 //!
-//! `posed` is the default: on synthetic logs with MRCLAM-like noise (four 1-hour arena
-//! logs of [`export_synthetic`], seeds 1–4, 233 triplets seen together, pooled) it has a
-//! median DMSE of 0.24, a median GT rating of 1 and ECE 0.046 (Brier 0.31) from bearings
-//! alone, 0.00 / 1 / 0.031 (0.11) with ranges; `fast` reaches the seed's medians (0.29, 1)
-//! but is overconfident (ECE 0.32, Brier 0.76), `full` 0.46 / 1 / 0.14 (0.52).
+//! `posed` is the default: on synthetic logs with MRCLAM-like noise (from
+//! [`export_synthetic`]) it is the best calibrated of the three, from bearings alone and
+//! more so with ranges; `fast` reaches the seed's medians but is overconfident (the
+//! README's real-data table has the figures).
 //!
 //! The *full map* puts every canonical triplet of the landmarks seen in views into a
 //! `qmap::graph::TripletGraph`, sets the estimated ones as observed and propagates

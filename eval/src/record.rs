@@ -1,4 +1,5 @@
-//! The run record (`run.json` of `INTERFACE.md`) and scoring on canonical triplets.
+//! The run record (`run.json`, field by field in `docs/cli.md`) and scoring on canonical
+//! triplets.
 //!
 //! **Canonical triplets.** For the landmark ids of a world sorted ascending, every
 //! `a < b < c` gives the triplet `[a, b, c]`, read as AB:C (C in the frame of the

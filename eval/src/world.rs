@@ -1,4 +1,4 @@
-//! World files: the JSON format of `INTERFACE.md`, its validation, and the built-in
+//! World files: the JSON world format (`docs/cli.md`), its validation, and the built-in
 //! worlds embedded in the binary.
 //!
 //! A world is a rectangle of walls (`bounds`), polygonal obstacles, cylindrical
@@ -110,7 +110,7 @@ impl Default for SensorSpec {
     }
 }
 
-/// A world: see the module documentation and `INTERFACE.md`.
+/// A world: see the module documentation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct World {
     /// Name shown in reports.

@@ -66,8 +66,7 @@
 //! `--world` option) accepts generated worlds without a file.
 //!
 //! Cost: `O(N + Σ C_s·P_s)` for the rasterisation (`N` grid cells), `O(A·(L + P))` for
-//! `A` landmark draws, and the reachability check; a 30 m world takes 10–50 ms in an
-//! optimised build.
+//! `A` landmark draws, and the reachability check.
 
 use std::fmt;
 use std::str::FromStr;

@@ -30,9 +30,11 @@
 //!   exponential cones only (a D-optimal-design SOCP), with a certificate from concavity.
 //! - [`nbv`]: score = gain − w_c·P_max(path) − w_p·path cost; the stage-B shortlist is
 //!   ranked ahead of the stage-A-only rest; the best reachable candidate is the goal, the
-//!   PRM gives the path; [`nbv::NbvPlanner`] is the embeddable object a
-//!   host calls every cycle (odometry and detections in, velocity command and ranked
-//!   viewpoints out).
+//!   PRM gives the path.
+//! - [`explorer`]: the exploration core, the per-cycle state machine a host calls every
+//!   cycle (odometry or its own pose, detections and a range scan in; a velocity command,
+//!   a new goal and path, or `Done(StopReason)` out), running the policies `nbv`,
+//!   `frontier` and `random` (see `docs/core.md`).
 //! - [`pursuit`]: regulated pure pursuit (arc-length look-ahead, κ = 2 sin α / L, speed
 //!   regulated by curvature, obstacle proximity and the remaining distance, goal
 //!   hysteresis, rotate in place).

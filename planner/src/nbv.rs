@@ -99,8 +99,8 @@ impl Default for NbvParams {
 }
 
 impl NbvParams {
-    /// Check every field's range, the nested ones included; [`decide`] and
-    /// [`NbvPlanner::new`] call this. Ranges: `candidates` by
+    /// Check every field's range, the nested ones included; [`decide`] and the
+    /// exploration core call this. Ranges: `candidates` by
     /// [`CandidateParams::validate`], `gain` by [`GainParams::validate`], `prm` by
     /// [`PrmParams::validate`] (their fields named `candidates.<field>`, `gain.<field>`,
     /// `prm.<field>`); `info_weight`, `explore_weight`, `collision_weight`, `path_weight`,

@@ -1,4 +1,5 @@
-//! `qexplore bench triplet`: the seed's single-triplet experiment (see INTERFACE.md).
+//! `qexplore bench triplet`: the seed's single-triplet experiment (contract:
+//! `docs/cli.md`).
 
 use super::{CliError, CliResult, emit_json, parse_json, read_file};
 use qmap::estimate::{

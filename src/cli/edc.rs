@@ -1,4 +1,4 @@
-//! `qexplore edc ...`: Extended Double Cross utilities (see INTERFACE.md).
+//! `qexplore edc ...`: Extended Double Cross utilities (contract: `docs/cli.md`).
 
 use super::{CliError, CliResult};
 use std::io::{BufRead, Write};

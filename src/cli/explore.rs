@@ -1,4 +1,5 @@
-//! `qexplore explore`: one closed-loop exploration in the 2D simulator (see INTERFACE.md).
+//! `qexplore explore`: one closed-loop exploration in the 2D simulator (contract:
+//! `docs/cli.md`).
 //!
 //! Writes `DIR/run.json`, `DIR/map.svg` and `DIR/map.png` (each first to a temporary
 //! file in `DIR`, then renamed, so a failed run leaves no partial file), shows a progress
@@ -29,8 +30,8 @@ pub struct Args {
     /// Seed of every random draw (simulator noise, sampling, policy).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Budget of planning decisions (the run also stops when nothing is left to gain
-    /// or every triplet is known).
+    /// Budget of planning decisions. Default: max(40, ⌈A/1.5⌉) for a map of A m² (the
+    /// run also stops when no reachable frontier is left and nothing is left to gain).
     #[arg(long)]
     pub max_steps: Option<usize>,
     /// Output directory.

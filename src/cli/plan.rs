@@ -1,4 +1,5 @@
-//! `qexplore plan`: a collision-free path on a world's true obstacles (see INTERFACE.md).
+//! `qexplore plan`: a collision-free path on a world's true obstacles (contract:
+//! `docs/cli.md`).
 //! The world may be a ROS map_server map (`--world map.yaml`, see [`super::world_arg`]).
 //!
 //! Builds a PRM (`topo_graph::prm`) over the world's bounds, with the polygons, the

@@ -1,4 +1,4 @@
-//! `qexplore triplet ...`: single-triplet estimation (see INTERFACE.md).
+//! `qexplore triplet ...`: single-triplet estimation (contract: `docs/cli.md`).
 
 use super::{CliError, CliResult, emit_json, parse_json, read_file};
 use qexplore::commands::triplet::{TripletInput, estimate_triplet};

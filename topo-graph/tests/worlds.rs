@@ -14,7 +14,7 @@ pub struct TestWorld {
     pub bounds: [f64; 4],
 }
 
-/// Parse the INTERFACE.md world format (only the geometry).
+/// Parse the world-file format (`docs/cli.md`; only the geometry).
 pub fn parse_world(text: &str) -> TestWorld {
     let v: serde_json::Value = serde_json::from_str(text).expect("world json");
     let f = |x: &serde_json::Value| x.as_f64().expect("number");

@@ -56,9 +56,8 @@
 //! 3. else the prior (uniform; for the baseline its disc prior), and a fresh run from the
 //!    next view on.
 //!
-//! Measured (`qexplore bench triplet`, 2000 random 3-view triplets per noise level,
-//! seed 101): no refusals for any method at noiseless, 2°/5° and 3°/7°; the fast method
-//! takes a fallback in 0.5–1.3% of the triplets, the full method in 0.05%.
+//! `qexplore bench triplet` counts the refusals (`failures`) and fallbacks of each
+//! method.
 //!
 //! # Methods
 //!
@@ -89,24 +88,20 @@
 //!     the heavy-tailed one. It is the exact prior of the bench's scenarios (up to the
 //!     box's aspect 6 × 7; [1, 1] and [6, 7] give the same figures).
 //!
-//!   Checked against an independent reference posterior (`qmap/tests/gold.rs`:
-//!   pushforward importance sampling over all 11 unknowns of the 3-view problem, every
-//!   exact root of the noiseless system weighted by prior / |det J|): over the 300
-//!   bench trials (2°/5°) the total-variation distance to the reference under the bench
-//!   prior has median 0.040 and mean 0.067 (without these two corrections 0.077 and
-//!   0.122; with `draws` = 256, 0.026 and 0.048, at the reference's own Monte-Carlo
-//!   error). On the bench they lower the median DMSE from 0.399 to 0.368 and the Brier
-//!   score from 0.414 to 0.383; the exact posterior itself has median DMSE 0.402 and
-//!   Brier 0.370 (256 draws: 0.391 and 0.371). The result is
-//!   calibrated (see [`MethodSummary::reliability`]).
+//!   Checked against an independent reference posterior ([`crate::gold`]: pushforward
+//!   importance sampling over all 11 unknowns of the 3-view problem, every exact root of
+//!   the noiseless system weighted by prior / |det J|; `qmap/tests/gold.rs`, and the
+//!   `gold` row of `qexplore bench triplet`, which reports each method's total-variation
+//!   distance to it). The result is calibrated (see [`MethodSummary::reliability`]).
 //! * [`Method::Fast`] — one chain of the measured values, no noise samples; the chain's
 //!   tolerance is the inflated width `sigma_scale·√(σφ² + σψ²)`, and a motion ray that
 //!   misses the next locus continues to the locus point nearest its direction, penalised
 //!   by the heading's Gaussian likelihood (`soft_chain`). The seed's version
 //!   ([`FastParams::seed`]) stops there, with exact intersections only, and counts each
 //!   hypothesis as a point mass on its triangulated C: it takes the
-//!   measured azimuths and headings as exact and is overconfident (on 2000 bench triplets
-//!   at 2°/5°, seed 101: ECE 0.24, Brier 0.60). From the third view on (`laplace`, the
+//!   measured azimuths and headings as exact and is overconfident (its ECE and Brier
+//!   score in `qexplore bench triplet` are far above the default's). From the third view
+//!   on (`laplace`, the
 //!   default) every chain cell is instead weighted by the Laplace approximation of the
 //!   joint model across the chain and spreads C by that Gaussian. With x*(α) the cell's
 //!   point of the chain curve in the space of all unknowns (every pose and C), t = dx*/dα
@@ -117,9 +112,8 @@
 //!   p(x* + η̂)·e^(−χ²/2)·|t|·det(H⊥)^(−½)·Δα (p the scene prior), with C Gaussian on the
 //!   slice (covariance: the C block of H⁻¹ − H⁻¹ttᵀH⁻¹/(tᵀH⁻¹t)). The α quadrature keeps
 //!   what a single Gaussian cannot (folds, long valleys where the prior decides,
-//!   near-solutions that noise turns into solutions). On the same triplets: ECE 0.08,
-//!   Brier 0.47; 1.7·10⁶ instructions per 3-view triplet against the seed version's
-//!   1.4·10⁶.
+//!   near-solutions that noise turns into solutions), at a small constant factor over
+//!   the seed version's cost.
 //! * [`Method::Baseline`] — Padgett-style: each view alone, no motion model (camera
 //!   anywhere on its locus, C anywhere on its ray, bearings perturbed by their noise),
 //!   each view's posterior P(s | zᵢ) is mixed with `floor` of the uniform distribution
