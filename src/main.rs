@@ -66,6 +66,8 @@ enum BenchCmd {
     Nbv(cli::bench_nbv::Args),
     /// Policies (nbv, frontier, random) over built-in worlds and seeds.
     Explore(cli::bench_explore::Args),
+    /// Exploration cost and map quality against the number of landmarks.
+    Scale(cli::bench_scale::Args),
 }
 
 fn main() {
@@ -98,6 +100,7 @@ fn main() {
             BenchCmd::Pursuit(a) => cli::bench_pursuit::run(a),
             BenchCmd::Nbv(a) => cli::bench_nbv::run(a),
             BenchCmd::Explore(a) => cli::bench_explore::run(a),
+            BenchCmd::Scale(a) => cli::bench_scale::run(a),
         },
     };
     if let Err(e) = result {

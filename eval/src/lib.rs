@@ -55,6 +55,7 @@ pub mod mrclam;
 pub mod plot;
 pub mod reach;
 pub mod record;
+pub mod scale;
 pub mod sim;
 pub mod world;
 pub mod worldgen;

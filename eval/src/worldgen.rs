@@ -361,15 +361,17 @@ pub fn generate_with(params: &GenParams) -> Result<World, EvalError> {
     ))
 }
 
-/// Parse a generated-world spec `gen:KIND:SEED[:SIZE]` into parameters: `None` when
-/// `spec` does not start with `gen:`, an error naming the faulty part otherwise.
+/// Parse a generated-world spec `gen:KIND:SEED[:SIZE[:LANDMARKS]]` into parameters:
+/// `None` when `spec` does not start with `gen:`, an error naming the faulty part
+/// otherwise. `LANDMARKS` fixes the landmark count (both `min_landmarks` and
+/// `max_landmarks`; at most 500), as `bench scale` does for a fixed density.
 pub fn parse_spec(spec: &str) -> Option<Result<GenParams, EvalError>> {
     let rest = spec.strip_prefix("gen:")?;
     let bad = |msg: String| EvalError::param("world", format!("`{spec}`: {msg}"));
     let parts: Vec<&str> = rest.split(':').collect();
-    if parts.len() < 2 || parts.len() > 3 {
+    if parts.len() < 2 || parts.len() > 4 {
         return Some(Err(bad(
-            "expected gen:KIND:SEED or gen:KIND:SEED:SIZE".into()
+            "expected gen:KIND:SEED, gen:KIND:SEED:SIZE or gen:KIND:SEED:SIZE:LANDMARKS".into(),
         )));
     }
     let kind = match parts[0].parse::<WorldKind>() {
@@ -387,12 +389,25 @@ pub fn parse_spec(spec: &str) -> Option<Result<GenParams, EvalError>> {
             Err(_) => return Some(Err(bad(format!("size `{t}` is not a number")))),
         },
     };
-    let p = GenParams {
+    let mut p = GenParams {
         kind,
         seed,
         size,
         ..GenParams::default()
     };
+    if let Some(t) = parts.get(3) {
+        match t.parse::<usize>() {
+            Ok(n) => {
+                p.min_landmarks = n;
+                p.max_landmarks = n;
+            }
+            Err(_) => {
+                return Some(Err(bad(format!(
+                    "landmark count `{t}` is not a non-negative integer"
+                ))));
+            }
+        }
+    }
     Some(p.validate().map(|_| p).map_err(|e| bad(e.to_string())))
 }
 
@@ -1296,11 +1311,14 @@ mod tests {
             "gen:maze:x",
             "gen:maze:1:big",
             "gen:maze:1:70",
-            "gen:maze:1:20:3",
+            "gen:maze:1:20:x",
+            "gen:maze:1:20:12:4",
         ] {
             let e = parse_spec(bad).unwrap().unwrap_err().to_string();
             assert!(e.contains(bad), "{bad}: {e}");
         }
+        let p = parse_spec("gen:open:3:20:25").unwrap().unwrap();
+        assert_eq!((p.min_landmarks, p.max_landmarks), (25, 25));
         let w = from_spec("gen:loop:1:12").unwrap().unwrap();
         assert_eq!(w.name, "loop-s1-12m");
         assert_eq!(w, generate(WorldKind::Loop, 1, Some(12.0)).unwrap());

@@ -10,6 +10,7 @@ use crate::gain::TripletMap;
 use crate::geom::{Pose2, dist, wrap_angle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeSet;
 use topo_graph::{ObstacleSet, Point, ValidityChecker, Vector};
 
 /// A frontier (boundary between explored and unexplored space) reported by the host's TFG.
@@ -97,22 +98,19 @@ impl CandidateParams {
 
 /// Landmarks with a triplet that still lacks views (or in no triplet yet), ascending.
 pub fn landmarks_wanting_views(ids: &[u32], map: &TripletMap, views_wanted: usize) -> Vec<u32> {
+    // One pass over the records: which landmarks have a record, and which have one with
+    // fewer views than wanted.
+    let mut any: BTreeSet<u32> = BTreeSet::new();
+    let mut lacking: BTreeSet<u32> = BTreeSet::new();
+    for (k, r) in &map.records {
+        any.extend(k.iter().copied());
+        if r.views.len() < views_wanted {
+            lacking.extend(k.iter().copied());
+        }
+    }
     ids.iter()
         .copied()
-        .filter(|&id| {
-            let mut any = false;
-            let mut lacking = false;
-            for (k, r) in &map.records {
-                if k.contains(&id) {
-                    any = true;
-                    if r.views.len() < views_wanted {
-                        lacking = true;
-                        break;
-                    }
-                }
-            }
-            !any || lacking
-        })
+        .filter(|id| !any.contains(id) || lacking.contains(id))
         .collect()
 }
 

@@ -22,10 +22,9 @@
 //! only on the decision seed and the triplet ids (common random numbers: candidates differ
 //! only by their own view); the (candidate, triplet) jobs run in parallel with rayon and
 //! are collected in order, so a decision is deterministic. [`GainTerms::stage`] tells
-//! which stage scored a candidate. Measured (planner/tests/gain_vs_estimator.rs): against
-//! an independent run of the estimator, stage B ranks viewpoints with Spearman ρ ≈ 0.6,
-//! the surrogate of stage A with ρ ≈ 0 — stage A is a cheap shortlist filter only (its
-//! composition, frontier and path terms carry most of its ranking).
+//! which stage scored a candidate. Stage A is a cheap shortlist filter: its composition,
+//! frontier and path terms carry most of its ranking (the README quotes how the two
+//! stages rank viewpoints against an independent run of the estimator).
 //!
 //! **Stage A: triplet record and surrogate.**
 //! **Triplet record.** For every canonical triplet (a < b < c, read AB:C) the planner keeps
@@ -34,7 +33,7 @@
 //! (when the host supplies it).
 //!
 //! **View-geometry model of the estimator.** The single-triplet estimator triangulates the
-//! three landmarks from bearing views linked by the motion (DESIGN.md); its certainty grows
+//! three landmarks from bearing views linked by the motion (`qmap::estimate`; docs/design.md); its certainty grows
 //! with the number of views and their parallax. The planner predicts it with a metric
 //! surrogate: each landmark's position gets the bearing-only Fisher information of the
 //! views, `Λ = Λ_prior + Σᵥ nᵥnᵥᵀ / (σφ² rᵥ²)` (nᵥ ⟂ the ray, rᵥ its length), with the
@@ -57,8 +56,14 @@
 //! candidate is the increase of these levels (over unseen triplets) that its predicted
 //! posteriors cause.
 //!
+//! **Storage.** Everything is kept per triplet that the map knows (hash maps keyed by the
+//! sorted landmark indices, and the known triplets indexed by landmark pair), never as
+//! dense n³ arrays: memory and the per-decision set-up grow with the known triplets, and
+//! the composed gain of a candidate touches only the triplets that share a pair with one
+//! it sees.
+//!
 //! Cost per candidate: stage A O(T_v·S_o·S_i) classifications for T_v triplets in view,
-//! plus O(T_v·n) for composition; stage B O(M·S·V) estimator steps (fast method) for M
+//! plus O(T_v·m) for composition (m known triplets per landmark pair); stage B O(M·S·V) estimator steps (fast method) for M
 //! triplets, S draws and V views. Both stages run in parallel (rayon).
 
 use crate::belief::Belief;
@@ -70,8 +75,10 @@ use qmap::estimate::{EstimatorParams, Method, Noise, TripletEstimator, mix_seed,
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
+use rustc_hash::FxHashMap;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use std::sync::Mutex;
 
 /// Canonical triplet id `[a, b, c]` with a < b < c (AB:C).
 pub type TripletKey = [u32; 3];
@@ -576,26 +583,32 @@ impl GainTerms {
 }
 
 /// Per-decision precomputation shared by all candidates: landmark samples from the belief
-/// (common random numbers), each triplet's present surrogate ISC, dense present and
-/// composed ISC levels. Build O(n³ + T·S_o·S_i) once; then [`GainContext::gain`] per
-/// candidate.
+/// (common random numbers), the present and composed ISC levels of the known triplets and
+/// an index of the known triplets by landmark pair. Everything is stored sparsely, per
+/// triplet that has a record or a level (hash maps keyed by the sorted landmark indices),
+/// so memory grows with the triplets the map knows, not with n³; the present surrogate
+/// ISC of a triplet is computed the first time a candidate sees it and cached. Build
+/// O(R·S_o·S_i + Σ_pairs m_p²) for R records without a host ISC and m_p known triplets on
+/// pair p; then [`GainContext::gain`] per candidate.
 pub struct GainContext<'a> {
     params: &'a GainParams,
     bank: NoiseBank,
     index: BTreeMap<u32, usize>,
-    n: usize,
     /// outer[i][s]: landmark i's position in outer sample s.
     outer: Vec<Vec<[f64; 2]>>,
-    /// Present ISC level per triplet (host ISC, else the surrogate's for recorded ones), n³.
-    levels: Vec<f64>,
-    /// Composition level of unseen triplets now, dense n³.
-    composed: Vec<f64>,
-    /// Present surrogate ISC per outer sample, for triplets that can be seen together.
-    pre: Vec<f64>,
-    /// Record of each triplet (dense n³), if any.
-    rec: Vec<Option<&'a TripletRecord>>,
-    /// Dense indices of the triplets with a present level > 0.
-    known: Vec<usize>,
+    /// Present ISC level per triplet (host ISC, else the surrogate's for recorded ones);
+    /// only levels > 0 are stored.
+    levels: FxHashMap<Tri, f64>,
+    /// Composition level of unseen triplets now (only levels > 0).
+    composed: FxHashMap<Tri, f64>,
+    /// Present surrogate ISC per triplet, computed on first use (a pure function of the
+    /// triplet, so the cache does not change any result).
+    pre: Mutex<FxHashMap<Tri, f64>>,
+    /// Record of each recorded triplet.
+    rec: FxHashMap<Tri, &'a TripletRecord>,
+    /// Known triplets (level > 0) by each of their three landmark pairs: the third
+    /// landmark and the level, sorted by the third.
+    pairs: FxHashMap<[usize; 2], Vec<(usize, f64)>>,
     /// Triplets whose present ISC is at least this are not re-evaluated
     /// ([`GainParams::saturation`]).
     pub saturation: f64,
@@ -609,17 +622,17 @@ pub struct GainContext<'a> {
 }
 
 impl<'a> GainContext<'a> {
-    /// Precompute for a decision. `max_range` bounds which triplets can be seen together
-    /// (pairwise distances ≤ 2·max_range).
+    /// Precompute for a decision. `max_range` is the camera's range (kept for the callers;
+    /// the triplets a candidate can see come with each query).
     pub fn new(
         landmarks: &BTreeMap<u32, LandmarkGauss>,
         map: &'a TripletMap,
         params: &'a GainParams,
         max_range: f64,
     ) -> Self {
+        let _ = max_range;
         let bank = NoiseBank::new(params);
         let ids: Vec<u32> = landmarks.keys().copied().collect();
-        let n = ids.len();
         let index: BTreeMap<u32, usize> = ids.iter().enumerate().map(|(i, &id)| (id, i)).collect();
         let outer: Vec<Vec<[f64; 2]>> = ids
             .iter()
@@ -642,97 +655,82 @@ impl<'a> GainContext<'a> {
                     .collect()
             })
             .collect();
-        let mut keys: Vec<TripletKey> = Vec::new();
-        let reach = 2.0 * max_range;
-        for i in 0..n {
-            for j in i + 1..n {
-                if dist(landmarks[&ids[i]].mean, landmarks[&ids[j]].mean) > reach {
-                    continue;
-                }
-                for k in j + 1..n {
-                    let mk = landmarks[&ids[k]].mean;
-                    if dist(landmarks[&ids[i]].mean, mk) <= reach
-                        && dist(landmarks[&ids[j]].mean, mk) <= reach
-                    {
-                        keys.push([ids[i], ids[j], ids[k]]);
-                    }
-                }
-            }
-        }
         let mut ctx = GainContext {
-            known: Vec::new(),
             params,
             bank,
             index,
-            n,
             outer,
-            levels: Vec::new(),
-            composed: Vec::new(),
-            pre: Vec::new(),
-            rec: Vec::new(),
+            levels: FxHashMap::default(),
+            composed: FxHashMap::default(),
+            pre: Mutex::new(FxHashMap::default()),
+            rec: FxHashMap::default(),
+            pairs: FxHashMap::default(),
             saturation: params.saturation,
             gauss: ids.iter().map(|id| landmarks[id]).collect(),
-            ids: ids.clone(),
+            ids,
             spacing: map.min_view_spacing,
         };
-        let mut rec: Vec<Option<&'a TripletRecord>> = vec![None; n * n * n];
+        let mut recorded: Vec<(Tri, &'a TripletRecord)> = Vec::with_capacity(map.records.len());
         for (k, r) in &map.records {
             if let (Some(&i), Some(&j), Some(&l)) = (
                 ctx.index.get(&k[0]),
                 ctx.index.get(&k[1]),
                 ctx.index.get(&k[2]),
             ) {
-                rec[tri(n, i, j, l)] = Some(r);
+                recorded.push((sort3(i, j, l), r));
             }
         }
-        ctx.rec = rec;
-        use rayon::prelude::*;
-        let pre: Vec<(usize, f64)> = keys
-            .par_iter()
-            .map(|k| {
-                let ix = [ctx.index[&k[0]], ctx.index[&k[1]], ctx.index[&k[2]]];
-                (tri(n, ix[0], ix[1], ix[2]), ctx.surrogate_idx(ix, None))
-            })
-            .collect();
-        let mut dense = vec![f64::NAN; n * n * n];
-        for (t, v) in pre {
-            dense[t] = v;
-        }
-        ctx.pre = dense;
-        let index_of = |id: u32| ctx.index.get(&id).copied();
+        ctx.rec = recorded.iter().copied().collect();
         // Present levels: the host's ISC where given, else the surrogate's present ISC of a
         // recorded triplet (so composition works without a host qualitative map).
-        let mut levels = vec![0.0; n * n * n];
-        let mut level_map: BTreeMap<TripletKey, f64> = BTreeMap::new();
-        for (k, r) in &map.records {
-            if let (Some(i), Some(j), Some(l)) = (index_of(k[0]), index_of(k[1]), index_of(k[2])) {
-                let t = tri(n, i, j, l);
+        use rayon::prelude::*;
+        let lv: Vec<(Tri, f64)> = recorded
+            .par_iter()
+            .map(|(t, r)| {
                 let v = match r.isc {
                     Some(v) => v,
                     None if r.views.is_empty() => 0.0,
-                    None if ctx.pre[t].is_finite() => ctx.pre[t],
-                    None => ctx.surrogate_idx([i, j, l], None),
+                    None => ctx.pre_isc(*t),
                 };
-                levels[t] = v;
-                if v > 0.0 {
-                    level_map.insert(*k, v);
-                }
+                (*t, v)
+            })
+            .collect();
+        ctx.levels = lv.iter().copied().filter(|(_, v)| *v > 0.0).collect();
+        let mut pairs: FxHashMap<[usize; 2], Vec<(usize, f64)>> = FxHashMap::default();
+        for &(t, v) in lv.iter().filter(|(_, v)| *v > 0.0) {
+            for (p, third) in tri_pairs(t) {
+                pairs.entry(p).or_default().push((third, v));
             }
         }
-        let mut composed = vec![0.0; n * n * n];
-        for (k, v) in composition_levels(&ids, &level_map, params.alpha) {
-            composed[tri(n, ctx.index[&k[0]], ctx.index[&k[1]], ctx.index[&k[2]])] = v;
+        for list in pairs.values_mut() {
+            list.sort_by_key(|e| e.0);
         }
-        ctx.known = (0..levels.len()).filter(|&t| levels[t] > 0.0).collect();
-        ctx.levels = levels;
-        ctx.composed = composed;
+        ctx.pairs = pairs;
+        ctx.composed = sparse_composition_levels(&ctx.pairs, &ctx.levels, params.alpha);
         ctx
+    }
+
+    /// Present level of a triplet (0 when unknown).
+    fn level(&self, t: &Tri) -> f64 {
+        self.levels.get(t).copied().unwrap_or(0.0)
+    }
+
+    /// Present surrogate ISC of a triplet (cached).
+    fn pre_isc(&self, t: Tri) -> f64 {
+        if let Some(v) = self.pre.lock().ok().and_then(|m| m.get(&t).copied()) {
+            return v;
+        }
+        let v = self.surrogate_idx(t, None);
+        if let Ok(mut m) = self.pre.lock() {
+            m.insert(t, v);
+        }
+        v
     }
 
     fn surrogate_idx(&self, ix: [usize; 3], extra: Option<[f64; 2]>) -> f64 {
         let empty: Vec<[f64; 2]> = Vec::new();
-        let t = tri(self.n, ix[0], ix[1], ix[2]);
-        let views = self.rec[t].map(|r| &r.views).unwrap_or(&empty);
+        let t = sort3(ix[0], ix[1], ix[2]);
+        let views = self.rec.get(&t).map(|r| &r.views).unwrap_or(&empty);
         let ns = self.bank.outer.len();
         let mut acc = 0.0;
         for s in 0..ns {
@@ -747,13 +745,9 @@ impl<'a> GainContext<'a> {
     }
 
     fn posterior_idx(&self, ix: [usize; 3], q: [f64; 2]) -> (f64, f64) {
-        let t = tri(self.n, ix[0], ix[1], ix[2]);
-        let s_pre = if self.pre[t].is_nan() {
-            self.surrogate_idx(ix, None)
-        } else {
-            self.pre[t]
-        };
-        let present = self.rec[t].and_then(|r| r.isc).unwrap_or(s_pre);
+        let t = sort3(ix[0], ix[1], ix[2]);
+        let s_pre = self.pre_isc(t);
+        let present = self.rec.get(&t).and_then(|r| r.isc).unwrap_or(s_pre);
         if present >= self.saturation {
             return (present, present);
         }
@@ -803,8 +797,10 @@ impl<'a> GainContext<'a> {
             for b in a + 1..vi.len() {
                 for c in b + 1..vi.len() {
                     let ix = [vi[a], vi[b], vi[c]];
-                    let t = tri(self.n, ix[0], ix[1], ix[2]);
-                    let redundant = self.rec[t]
+                    let t = sort3(ix[0], ix[1], ix[2]);
+                    let redundant = self
+                        .rec
+                        .get(&t)
                         .is_some_and(|r| r.views.iter().any(|v| dist(*v, q) < self.spacing));
                     if redundant {
                         continue;
@@ -831,10 +827,10 @@ impl<'a> GainContext<'a> {
             triplets_seen: seen.len(),
             ..GainTerms::default()
         };
-        let mut changed: Vec<(usize, f64)> = Vec::new();
+        let mut changed: Vec<(Tri, f64)> = Vec::new();
         for s in &seen {
             terms.observed += (s.post - s.present).max(0.0);
-            if s.post > self.levels[s.t] + 1e-12 {
+            if s.post > self.level(&s.t) + 1e-12 {
                 changed.push((s.t, s.post));
             }
         }
@@ -843,52 +839,47 @@ impl<'a> GainContext<'a> {
     }
 
     /// Weighted increase of the composition levels of unseen triplets when the triplets in
-    /// `changed` (dense index, new level) rise. O(C·n·log(C + K)).
-    fn composed_gain(&self, mut changed: Vec<(usize, f64)>) -> f64 {
+    /// `changed` (sorted landmark indices, new level) rise: each changed triplet is a
+    /// source with every known or changed triplet sharing one of its pairs (from the pair
+    /// index). O(C·(m + C) + R·log R) for C changed triplets, m known triplets per pair
+    /// and R raised targets.
+    fn composed_gain(&self, mut changed: Vec<(Tri, f64)>) -> f64 {
         if self.params.composition_weight <= 0.0 || changed.is_empty() {
             return 0.0;
         }
-        let n = self.n;
-        // Sources: every triplet with a level (known, or raised by this view), indexed by
-        // its three pairs; targets are composed from two sources sharing a pair.
-        changed.sort_by_key(|c| c.0);
-        let is_changed = |t: usize| changed.binary_search_by_key(&t, |c| c.0).is_ok();
-        let observed = |t: usize| self.levels[t] > 0.0 || is_changed(t);
-        let mut entries: Vec<(usize, usize, f64)> =
-            Vec::with_capacity(3 * (changed.len() + self.known.len()));
-        let add = |t: usize, l: f64, entries: &mut Vec<(usize, usize, f64)>| {
-            let [i, j, k] = untri(n, t);
-            entries.push((i * n + j, k, l));
-            entries.push((i * n + k, j, l));
-            entries.push((j * n + k, i, l));
-        };
-        for &t in &self.known {
-            if !is_changed(t) {
-                add(t, self.levels[t], &mut entries);
+        let changed_level: FxHashMap<Tri, f64> = changed.iter().copied().collect();
+        // The changed triplets that were not known, by pair (the known ones are in the
+        // pair index already).
+        let mut fresh: FxHashMap<[usize; 2], Vec<(usize, f64)>> = FxHashMap::default();
+        for &(u, l) in &changed {
+            if self.level(&u) <= 0.0 {
+                for (p, third) in tri_pairs(u) {
+                    fresh.entry(p).or_default().push((third, l));
+                }
             }
         }
-        for &(t, l) in &changed {
-            add(t, l, &mut entries);
-        }
-        entries.sort_by(|x, y| x.0.cmp(&y.0).then(x.1.cmp(&y.1)));
         let f = 1.0 - self.params.alpha * self.params.alpha;
-        let mut raised: Vec<(usize, f64)> = Vec::new();
+        let mut raised: Vec<(Tri, f64)> = Vec::new();
+        changed.sort_by_key(|c| c.0);
         for &(t, l1) in &changed {
-            let tr = untri(n, t);
-            for (b, w, a) in [
-                (tr[0], tr[1], tr[2]),
-                (tr[0], tr[2], tr[1]),
-                (tr[1], tr[2], tr[0]),
-            ] {
-                let key = b.min(w) * n + b.max(w);
-                let lo = entries.partition_point(|e| e.0 < key);
-                for &(_, d, l2) in entries[lo..].iter().take_while(|e| e.0 == key) {
+            for ([b, w], a) in tri_pairs(t) {
+                // Sources on the pair (b, w): the known ones (at their new level if they
+                // changed) and the changed ones that were not known.
+                let known = self.pairs.get(&[b, w]).map(Vec::as_slice).unwrap_or(&[]);
+                let new = fresh.get(&[b, w]).map(Vec::as_slice).unwrap_or(&[]);
+                for &(d, l_old) in known.iter().chain(new) {
                     if d == a {
                         continue;
                     }
+                    let l2 = changed_level.get(&sort3(b, w, d)).copied().unwrap_or(l_old);
                     let v = f * (l1 + l2) / 2.0;
-                    for target in [tri(n, a, b, d), tri(n, a, w, d)] {
-                        if v > self.composed[target] && !observed(target) {
+                    for target in [sort3(a, b, d), sort3(a, w, d)] {
+                        if self.levels.contains_key(&target) || changed_level.contains_key(&target)
+                        {
+                            continue;
+                        }
+                        let now = self.composed.get(&target).copied().unwrap_or(0.0);
+                        if v > now {
                             raised.push((target, v));
                         }
                     }
@@ -897,7 +888,10 @@ impl<'a> GainContext<'a> {
         }
         raised.sort_by(|x, y| x.0.cmp(&y.0).then(y.1.total_cmp(&x.1)));
         raised.dedup_by_key(|x| x.0);
-        let inc: f64 = raised.iter().map(|&(t, v)| v - self.composed[t]).sum();
+        let inc: f64 = raised
+            .iter()
+            .map(|(t, v)| v - self.composed.get(t).copied().unwrap_or(0.0))
+            .sum();
         self.params.composition_weight * inc
     }
 
@@ -931,8 +925,8 @@ impl<'a> GainContext<'a> {
     fn prefixes(&self, ix: [usize; 3]) -> TripletPrefix {
         use rand_distr::Distribution as _;
         let p = self.params;
-        let t = tri(self.n, ix[0], ix[1], ix[2]);
-        let rec = self.rec[t];
+        let t = sort3(ix[0], ix[1], ix[2]);
+        let rec = self.rec.get(&t).copied();
         let all: &[[f64; 2]] = rec.map(|r| r.views.as_slice()).unwrap_or(&[]);
         let views = thin_views(all, p.rescore_max_views.max(1));
         let noise = self.noise();
@@ -1030,8 +1024,8 @@ impl<'a> GainContext<'a> {
                 .filter(|&k| st[k].present < self.saturation)
                 .collect();
             order.sort_by(|&x, &y| {
-                self.levels[st[x].t]
-                    .total_cmp(&self.levels[st[y].t])
+                self.level(&st[x].t)
+                    .total_cmp(&self.level(&st[y].t))
                     .then(st[x].t.cmp(&st[y].t))
             });
             order.truncate(self.params.rescore_triplets);
@@ -1039,7 +1033,7 @@ impl<'a> GainContext<'a> {
         }
         // The recorded-view part is candidate-independent (common random numbers): feed it
         // once per triplet, then extend a copy by each candidate's view.
-        let mut uniq: Vec<(usize, [usize; 3])> = jobs
+        let mut uniq: Vec<(Tri, [usize; 3])> = jobs
             .iter()
             .map(|&(ci, k)| (seen[ci][k].t, seen[ci][k].ix))
             .collect();
@@ -1067,7 +1061,7 @@ impl<'a> GainContext<'a> {
                     stage: GainStage::Estimator,
                     ..GainTerms::default()
                 };
-                let mut changed: Vec<(usize, f64)> = Vec::new();
+                let mut changed: Vec<(Tri, f64)> = Vec::new();
                 for (k, s) in st.iter().enumerate() {
                     let (present, post) = match stage_b[ci][k] {
                         Some((pr, po, f)) => {
@@ -1078,7 +1072,7 @@ impl<'a> GainContext<'a> {
                         None => (s.present, s.post),
                     };
                     terms.observed += (post - present).max(0.0);
-                    if post > self.levels[s.t] + 1e-12 {
+                    if post > self.level(&s.t) + 1e-12 {
                         changed.push((s.t, post));
                     }
                 }
@@ -1163,8 +1157,8 @@ impl DrawPrefix {
 /// One triplet in view of a candidate, with its stage-A posterior.
 #[derive(Debug, Clone, Copy)]
 struct SeenTriplet {
-    /// Dense index.
-    t: usize,
+    /// The sorted landmark indices.
+    t: Tri,
     /// Landmark indices.
     ix: [usize; 3],
     /// Present ISC.
@@ -1187,19 +1181,95 @@ fn thin_views(views: &[[f64; 2]], max: usize) -> Vec<[f64; 2]> {
         .collect()
 }
 
-/// Dense index of the unordered triple {i, j, k} (sorted) in an n³ array.
-fn tri(n: usize, i: usize, j: usize, k: usize) -> usize {
+/// A triplet by its three landmark indices, sorted ascending.
+type Tri = [usize; 3];
+
+/// The sorted triple {i, j, k}.
+fn sort3(i: usize, j: usize, k: usize) -> Tri {
     let mut v = [i, j, k];
     v.sort_unstable();
-    (v[0] * n + v[1]) * n + v[2]
+    v
 }
 
-fn untri(n: usize, t: usize) -> [usize; 3] {
-    [t / (n * n), (t / n) % n, t % n]
+/// The three landmark pairs of a sorted triple, each with the remaining landmark.
+fn tri_pairs(t: Tri) -> [([usize; 2], usize); 3] {
+    [
+        ([t[0], t[1]], t[2]),
+        ([t[0], t[2]], t[1]),
+        ([t[1], t[2]], t[0]),
+    ]
+}
+
+/// One-step decay-model composition level of every unseen triplet reachable from two known
+/// ones sharing a pair (the sparse form of [`composition_levels`], on sorted indices): for
+/// each pair (b, w) and each two known triplets {a, b, w}, {d, b, w} on it, the targets
+/// {a, b, d} and {a, w, d} get `(1 − α²)·(l₁ + l₂)/2`; each target keeps its best, known
+/// triplets are left out. O(Σ_pairs m_p²).
+fn sparse_composition_levels(
+    pairs: &FxHashMap<[usize; 2], Vec<(usize, f64)>>,
+    levels: &FxHashMap<Tri, f64>,
+    alpha: f64,
+) -> FxHashMap<Tri, f64> {
+    let f = 1.0 - alpha * alpha;
+    let mut out: FxHashMap<Tri, f64> = FxHashMap::default();
+    for (&[b, w], list) in pairs {
+        for (x, &(a, l1)) in list.iter().enumerate() {
+            for &(d, l2) in &list[x + 1..] {
+                let v = f * (l1 + l2) / 2.0;
+                for target in [sort3(a, b, d), sort3(a, w, d)] {
+                    if levels.get(&target).is_some_and(|l| *l > 0.0) {
+                        continue;
+                    }
+                    let e = out.entry(target).or_insert(0.0);
+                    if v > *e {
+                        *e = v;
+                    }
+                }
+            }
+        }
+    }
+    out
 }
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn sparse_composition_levels_equal_the_dense_reference() {
+        use rand::RngExt;
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let ids: Vec<u32> = (10..18).collect();
+        for _ in 0..20 {
+            let mut known: BTreeMap<TripletKey, f64> = BTreeMap::new();
+            for i in 0..ids.len() {
+                for j in i + 1..ids.len() {
+                    for k in j + 1..ids.len() {
+                        if rng.random_range(0.0..1.0) < 0.3 {
+                            known.insert([ids[i], ids[j], ids[k]], rng.random_range(0.05..1.0));
+                        }
+                    }
+                }
+            }
+            let dense = composition_levels(&ids, &known, 0.5);
+            let ix = |id: u32| (id - 10) as usize;
+            let levels: FxHashMap<Tri, f64> = known
+                .iter()
+                .map(|(k, v)| (sort3(ix(k[0]), ix(k[1]), ix(k[2])), *v))
+                .collect();
+            let mut pairs: FxHashMap<[usize; 2], Vec<(usize, f64)>> = FxHashMap::default();
+            for (&t, &v) in &levels {
+                for (p, third) in tri_pairs(t) {
+                    pairs.entry(p).or_default().push((third, v));
+                }
+            }
+            let sparse = sparse_composition_levels(&pairs, &levels, 0.5);
+            assert_eq!(sparse.len(), dense.len());
+            for (k, v) in &dense {
+                let s = sparse[&sort3(ix(k[0]), ix(k[1]), ix(k[2]))];
+                assert!((s - v).abs() < 1e-12, "{k:?}: {s} vs {v}");
+            }
+        }
+    }
+
     use super::*;
 
     #[test]

@@ -31,7 +31,7 @@ use crate::geom::{Pose2, dist, wrap_angle};
 use nalgebra::{Matrix2, Matrix3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::time::Instant;
 use topo_graph::prm::{Prm, PrmParams};
 use topo_graph::{DiscChecker, ObstacleSet, Point};
@@ -73,6 +73,10 @@ pub struct NbvParams {
     pub grow_samples: usize,
     /// Growth rounds per decision at most (0 turns growth off).
     pub grow_rounds: usize,
+    /// Landmark-view candidates scored per decision at most: the reachable ones with the
+    /// lowest path cost (ties in generation order); frontier candidates are all kept. A
+    /// planning horizon that bounds a decision's cost as the map grows (0 = no bound).
+    pub max_candidates: usize,
 }
 
 impl Default for NbvParams {
@@ -94,6 +98,7 @@ impl Default for NbvParams {
             min_reachable_fraction: 0.5,
             grow_samples: 300,
             grow_rounds: 2,
+            max_candidates: 400,
         }
     }
 }
@@ -331,7 +336,28 @@ pub fn decide(
             .map_err(PlannerError::from)?;
         priced = price(&cands, &cost_map, &checker);
     }
-    let cands = priced;
+    let mut cands = priced;
+    let landmark_views = cands
+        .iter()
+        .filter(|c| matches!(c.kind, CandidateKind::Landmark(_)))
+        .count();
+    if params.max_candidates > 0 && landmark_views > params.max_candidates {
+        // The cheapest landmark-view candidates by path cost, generation order on ties.
+        let mut costs: Vec<(f64, usize)> = cands
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| matches!(c.kind, CandidateKind::Landmark(_)))
+            .map(|(i, c)| (c.path_cost, i))
+            .collect();
+        costs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let keep: BTreeSet<usize> = costs[..params.max_candidates].iter().map(|c| c.1).collect();
+        let mut i = 0;
+        cands.retain(|c| {
+            let k = !matches!(c.kind, CandidateKind::Landmark(_)) || keep.contains(&i);
+            i += 1;
+            k
+        });
+    }
     if cands.is_empty() {
         return Err(PlannerError::NoCandidate(format!(
             "{n_generated} candidates generated, none reachable on the PRM"

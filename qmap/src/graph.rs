@@ -397,6 +397,37 @@ impl TripletGraph {
         Ok(())
     }
 
+    /// The triplets within `hops` factor steps of `seeds` (a factor step joins the
+    /// triplets of one composition factor or permutation link), seeds included; unknown
+    /// seeds are skipped. Sorted. `O(visited · degree)`.
+    pub fn neighbourhood(&self, seeds: &[TripletId], hops: usize) -> Vec<TripletId> {
+        let mut seen: HashSet<NodeIndex> = HashSet::new();
+        let mut frontier: Vec<NodeIndex> = seeds
+            .iter()
+            .filter_map(|id| self.index.get(id).copied())
+            .filter(|n| seen.insert(*n))
+            .collect();
+        for _ in 0..hops {
+            let mut next = Vec::new();
+            for &n in &frontier {
+                for f in self.graph.neighbors(n) {
+                    for m in self.graph.neighbors(f) {
+                        if seen.insert(m) {
+                            next.push(m);
+                        }
+                    }
+                }
+            }
+            if next.is_empty() {
+                break;
+            }
+            frontier = next;
+        }
+        let mut out: Vec<TripletId> = seen.into_iter().map(|n| self.triplet(n).0).collect();
+        out.sort_unstable();
+        out
+    }
+
     /// The own estimate of a triplet. Errors when it is not a node.
     pub fn estimate(&self, id: TripletId) -> Result<Option<&Dist>, QmapError> {
         let n = self.index.get(&id).ok_or(QmapError::UnknownTriplet(id))?;

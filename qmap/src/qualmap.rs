@@ -21,29 +21,44 @@
 //! `crate::refine::refine_triplet_posed` solves for the poses and the three landmarks and
 //! samples the joint Laplace posterior. With `pose_priors` off, `crate::refine::refine_triplet`
 //! uses the bearings and headings only (the seed's camera-only model; the pose estimates
-//! just start the solver). `bench explore`, nbv, 3 seeds, observed accuracy (arena /
-//! office / field): bearings and headings only 0.942 / 0.681 / 0.843; with pose priors
-//! 0.962 / 0.715 / 0.908; with pose priors and ranges 0.992 / 1.000 / 0.962. The office's
-//! triplets are seen together only through doorways, from a cone a metre or two wide
-//! 4–5 m from the far landmark; with exact poses and 1° azimuths, 30 views from that cone
-//! still get [5, 9, 10] (C 2% of |AB| inside B's circle) right only 64% of the time.
+//! just start the solver). The office's triplets, for example, are seen together only
+//! through doorways, from a cone a metre or two wide several metres from the far
+//! landmark, which leaves a C near a boundary poorly determined even with many views.
 //! Where the refinement refuses (rays too parallel to start, views that do not determine
 //! C, contradictory views) the triplet keeps its previous estimate, if any, and waits for
 //! better views; with `chain_fallback` the chain estimator `method` of `crate::estimate`
-//! answers instead (off by default: on such view sets it is confidently wrong — `bench
-//! explore`, nbv, 3 seeds, before the pose priors: office observed accuracy 0.55 with it,
-//! 0.72 without; arena 0.949 / 0.950; field 0.885 / 0.866). With `refine` off the chain
+//! answers instead (off by default: on such view sets it is confidently wrong; the README
+//! gives the figures). With `refine` off the chain
 //! method is used throughout. A triplet is re-estimated only when its chosen views change;
 //! the triplets touched by one keyframe are estimated in parallel (each with its own seed,
 //! so the result does not depend on the thread count).
 //!
-//! **Composition.** Every landmark seen gets its canonical triplet nodes in the graph;
-//! observed triplets carry their estimate; the graph's automatic composition factors
-//! (AB:C, BC:D → AB:D) join them, and the greedy single pass (or another
-//! `crate::graph::Method`) gives a marginal for every node: nodes not reached by any factor
-//! chain from an observed one stay unknown (no estimate).
+//! **The kept graph (co-visibility neighbourhood).** Two landmarks are co-visible when a
+//! keyframe saw both; each landmark keeps as neighbours the `neighbours` (default 8)
+//! landmarks it was seen together with in the most keyframes (ties to the lower id), and
+//! a pair is kept when either end keeps it (kept pairs are never dropped). The graph's
+//! nodes are the observed triplets and every canonical triplet whose three pairs are kept
+//! (the triangles of the kept pairs): with a bounded number of neighbours per landmark
+//! this grows linearly with the number of landmarks, where the seed's full graph
+//! (`dense`) holds all `n(n−1)(n−2)/6` triplets and `O(n⁴)` factors.
+//!
+//! **Composition.** Observed triplets carry their estimate; the graph's automatic
+//! composition factors (AB:C, BC:D → AB:D) join the nodes, and the greedy single pass (or
+//! another `crate::graph::Method`) gives a marginal for every node: nodes not reached by
+//! any factor chain from an observed one stay unknown (no estimate). With `incremental`
+//! (the default) a propagation recomputes only the nodes within `repropagate_hops` factor
+//! steps of an observation that changed or of a new node, and pins the other composed
+//! marginals as evidence.
+//!
+//! **Queries.** [`QualMap::query`] answers any canonical triplet of landmarks seen: from
+//! the kept graph when it holds it, else by composing along short chains on a small local
+//! graph (the three landmarks, those on the shortest kept co-visibility paths between
+//! them, then the landmarks most of those keep as neighbours, at most `query_landmarks`;
+//! the kept estimates among them as evidence; one greedy pass), cached until the next
+//! propagation.
 
 use std::collections::{BTreeMap, BTreeSet};
+use std::sync::Mutex;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -126,6 +141,25 @@ pub struct QualMapParams {
     pub compose: bool,
     /// Residual tolerance scale of the fast method (`qmap` `fast.sigma_scale`).
     pub fast_sigma_scale: f64,
+    /// Keep every canonical triplet of the landmarks seen in the graph (the seed's full
+    /// graph: `O(n³)` nodes and `O(n⁴)` composition factors). Off by default: the graph
+    /// keeps the co-visibility neighbourhood (see the module documentation) and
+    /// [`QualMap::query`] answers the other triplets on demand.
+    pub dense: bool,
+    /// Co-visibility neighbours each landmark keeps (the landmarks seen together with it in
+    /// the most keyframes); the kept triplets are the triangles of the kept pairs.
+    pub neighbours: usize,
+    /// Re-propagate only the part of the graph that changed: the nodes within
+    /// `repropagate_hops` factor steps of a triplet whose observed estimate changed or of a
+    /// new node; the other composed triplets keep their marginals, pinned as evidence.
+    /// With the greedy method only (the others always run on the whole graph).
+    pub incremental: bool,
+    /// Factor steps around a change that [`QualMapParams::incremental`] re-propagates.
+    pub repropagate_hops: usize,
+    /// Landmarks at most in the local graph that answers one [`QualMap::query`] of a
+    /// triplet outside the kept graph (its three landmarks and those on the shortest
+    /// co-visibility paths between them).
+    pub query_landmarks: usize,
 }
 
 impl Default for QualMapParams {
@@ -148,6 +182,11 @@ impl Default for QualMapParams {
             noise_from_sensor: true,
             compose: true,
             fast_sigma_scale: 1.0,
+            dense: false,
+            neighbours: 8,
+            incremental: true,
+            repropagate_hops: 2,
+            query_landmarks: 12,
         }
     }
 }
@@ -160,6 +199,21 @@ impl QualMapParams {
         }
         if self.min_views < 1 {
             return Err(QmapError::param("qualmap.min_views", "must be at least 1"));
+        }
+        if !(2..=64).contains(&self.neighbours) {
+            return Err(QmapError::param("qualmap.neighbours", "must be in 2..=64"));
+        }
+        if self.repropagate_hops > 16 {
+            return Err(QmapError::param(
+                "qualmap.repropagate_hops",
+                "must be at most 16",
+            ));
+        }
+        if !(3..=12).contains(&self.query_landmarks) {
+            return Err(QmapError::param(
+                "qualmap.query_landmarks",
+                "must be in 3..=12",
+            ));
         }
         if !(self.min_baseline.is_finite() && self.min_baseline >= 0.0) {
             return Err(QmapError::param(
@@ -300,6 +354,25 @@ pub struct QualMap {
     graph: TripletGraph,
     failures: usize,
     keyframes: Vec<([f64; 3], Vec<u32>)>,
+    /// `covis[a][b]`: keyframes that saw both `a` and `b` (both directions stored).
+    covis: BTreeMap<u32, BTreeMap<u32, u32>>,
+    /// Kept co-visibility pairs, as adjacency sets.
+    adj: BTreeMap<u32, BTreeSet<u32>>,
+    /// Observed triplets whose estimate changed since the last propagation.
+    changed_obs: BTreeSet<TripletId>,
+    /// Answers of [`QualMap::query`] since the last propagation.
+    cache: QueryCache,
+}
+
+/// The cache of [`QualMap::query`] answers (cloning a map clones its answers).
+#[derive(Debug, Default)]
+struct QueryCache(Mutex<BTreeMap<TripletId, Option<Dist>>>);
+
+impl Clone for QueryCache {
+    fn clone(&self) -> Self {
+        let inner = self.0.lock().map(|c| c.clone()).unwrap_or_default();
+        QueryCache(Mutex::new(inner))
+    }
 }
 
 impl QualMap {
@@ -317,6 +390,10 @@ impl QualMap {
             graph: TripletGraph::new(GraphParams::default()),
             failures: 0,
             keyframes: Vec::new(),
+            covis: BTreeMap::new(),
+            adj: BTreeMap::new(),
+            changed_obs: BTreeSet::new(),
+            cache: QueryCache::default(),
         })
     }
 
@@ -374,7 +451,7 @@ impl QualMap {
         for &id in azimuths.keys() {
             if self.landmarks.insert(id) {
                 self.graph.add_landmark(id);
-                if self.params.compose {
+                if self.params.compose && self.params.dense {
                     // Canonical nodes among the landmarks known so far.
                     let known: Vec<u32> = self.landmarks.iter().copied().collect();
                     for i in 0..known.len() {
@@ -390,6 +467,9 @@ impl QualMap {
             }
         }
         let ids: Vec<u32> = azimuths.keys().copied().collect();
+        if self.params.compose && !self.params.dense {
+            self.grow_neighbourhood(&ids)?;
+        }
         // Pool the view in every triplet it sees; collect the triplets whose chosen views
         // changed.
         let mut dirty: Vec<TripletId> = Vec::new();
@@ -483,6 +563,8 @@ impl QualMap {
             match d {
                 Some(d) => {
                     self.observed.insert(t, d);
+                    self.composed.remove(&t);
+                    self.changed_obs.insert(t);
                     changed.push(t);
                 }
                 // Both estimators refused these views (degenerate geometry): keep the
@@ -493,23 +575,236 @@ impl QualMap {
         Ok(changed)
     }
 
-    /// Recompute the composed estimates of the unobserved triplets with `method`.
-    /// `O(propagation)`.
-    pub fn propagate(&mut self, method: &PropMethod) -> Result<(), QmapError> {
-        self.composed.clear();
-        if !self.params.compose || self.observed.is_empty() {
-            return Ok(());
+    /// Count the co-visibility of the landmarks of one keyframe and keep, for each of
+    /// them, its `neighbours` most co-visible landmarks (ties to the lower id); every pair
+    /// newly kept adds the triangles it closes as graph nodes. Kept pairs and nodes are
+    /// never dropped. `O(k² + k·d log d + new pairs · d)` for `k` landmarks seen and `d`
+    /// co-visible landmarks each.
+    fn grow_neighbourhood(&mut self, ids: &[u32]) -> Result<(), QmapError> {
+        for i in 0..ids.len() {
+            for j in (i + 1)..ids.len() {
+                let (a, b) = (ids[i], ids[j]);
+                *self.covis.entry(a).or_default().entry(b).or_insert(0) += 1;
+                *self.covis.entry(b).or_default().entry(a).or_insert(0) += 1;
+            }
         }
-        for (id, d) in &self.observed {
-            self.graph.observe(*id, Some(d.clone()))?;
+        let mut new_pairs: Vec<(u32, u32)> = Vec::new();
+        for &a in ids {
+            let mut partners: Vec<(u32, u32)> = self
+                .covis
+                .get(&a)
+                .into_iter()
+                .flatten()
+                .map(|(&b, &c)| (b, c))
+                .collect();
+            partners.sort_by(|p, q| q.1.cmp(&p.1).then(p.0.cmp(&q.0)));
+            for &(b, _) in partners.iter().take(self.params.neighbours) {
+                if self.adj.entry(a).or_default().insert(b) {
+                    self.adj.entry(b).or_default().insert(a);
+                    new_pairs.push((a.min(b), a.max(b)));
+                }
+            }
         }
-        let m = self.graph.propagate(method)?;
-        for (v, id) in m.ids.iter().enumerate() {
-            if !m.observed[v] && m.reached[v] && !self.observed.contains_key(id) {
-                self.composed.insert(*id, m.dists[v].clone());
+        for (a, b) in new_pairs {
+            let common: Vec<u32> = match (self.adj.get(&a), self.adj.get(&b)) {
+                (Some(x), Some(y)) => x.intersection(y).copied().collect(),
+                _ => Vec::new(),
+            };
+            for c in common {
+                let mut t = [a, b, c];
+                t.sort_unstable();
+                if !self.graph.contains(t) {
+                    self.graph.add_node(t)?;
+                }
             }
         }
         Ok(())
+    }
+
+    /// Recompute the composed estimates of the unobserved triplets with `method`.
+    ///
+    /// With [`QualMapParams::incremental`] and the greedy method, only the nodes within
+    /// `repropagate_hops` factor steps of a changed observed estimate or of a node added
+    /// since the last call are recomputed; the other composed marginals are pinned as
+    /// evidence (the rest of the graph costs one pass over its factors). Otherwise, and on
+    /// the first call, the whole graph. `O(propagation of the changed part)`.
+    pub fn propagate(&mut self, method: &PropMethod) -> Result<(), QmapError> {
+        if let Ok(mut c) = self.cache.0.lock() {
+            c.clear();
+        }
+        if !self.params.compose || self.observed.is_empty() {
+            self.composed.clear();
+            self.changed_obs.clear();
+            return Ok(());
+        }
+        for id in &self.changed_obs {
+            if let Some(d) = self.observed.get(id) {
+                self.graph.observe(*id, Some(d.clone()))?;
+            }
+        }
+        let incremental = self.params.incremental
+            && matches!(method, PropMethod::Greedy)
+            && !self.composed.is_empty();
+        if !incremental {
+            for (id, d) in &self.observed {
+                self.graph.observe(*id, Some(d.clone()))?;
+            }
+            self.changed_obs.clear();
+            self.composed.clear();
+            let m = self.graph.propagate(method)?;
+            for (v, id) in m.ids.iter().enumerate() {
+                if !m.observed[v] && m.reached[v] && !self.observed.contains_key(id) {
+                    self.composed.insert(*id, m.dists[v].clone());
+                }
+            }
+            return Ok(());
+        }
+        // Seeds: changed observations and nodes with no marginal yet.
+        let mut seeds: Vec<TripletId> = std::mem::take(&mut self.changed_obs).into_iter().collect();
+        seeds.extend(
+            self.graph
+                .node_ids()
+                .into_iter()
+                .filter(|id| !self.observed.contains_key(id) && !self.composed.contains_key(id)),
+        );
+        let region: BTreeSet<TripletId> = self
+            .graph
+            .neighbourhood(&seeds, self.params.repropagate_hops)
+            .into_iter()
+            .collect();
+        let pinned: Vec<(TripletId, Dist)> = self
+            .composed
+            .iter()
+            .filter(|(id, _)| !region.contains(*id))
+            .map(|(id, d)| (*id, d.clone()))
+            .collect();
+        let m = self.graph.propagate_with(method, &pinned)?;
+        for (v, id) in m.ids.iter().enumerate() {
+            if !region.contains(id) || self.observed.contains_key(id) {
+                continue;
+            }
+            if m.reached[v] && !m.observed[v] {
+                self.composed.insert(*id, m.dists[v].clone());
+            } else {
+                self.composed.remove(id);
+            }
+        }
+        Ok(())
+    }
+
+    /// The estimate of any canonical triplet `[a, b, c]` (`a < b < c`) of landmarks seen:
+    /// the kept one where the graph has it, else composed on demand along short chains —
+    /// a local graph over the three landmarks, those on the shortest kept co-visibility
+    /// paths between them, and then the landmarks kept as neighbours by the most of those
+    /// already chosen (at most `query_landmarks` in all), every
+    /// canonical triplet of them a node, the kept estimates among them as evidence, one
+    /// greedy pass. `None` when no chain reaches it. Answers are cached until the next
+    /// [`QualMap::propagate`]. Errors on a triplet that is not canonical (two equal or
+    /// unsorted ids). `O(1)` for a kept triplet; `O(q⁴)` compositions for `q` local
+    /// landmarks otherwise.
+    pub fn query(&self, id: TripletId) -> Result<Option<(Dist, Source)>, QmapError> {
+        if !(id[0] < id[1] && id[1] < id[2]) {
+            return Err(QmapError::param(
+                format!("triplet {id:?}"),
+                "must be canonical: three distinct ids in ascending order",
+            ));
+        }
+        if let Some((d, s)) = self.get(id) {
+            return Ok(Some((d.clone(), s)));
+        }
+        if !self.params.compose || id.iter().any(|l| !self.landmarks.contains(l)) {
+            return Ok(None);
+        }
+        if let Some(hit) = self.cache.0.lock().ok().and_then(|c| c.get(&id).cloned()) {
+            return Ok(hit.map(|d| (d, Source::Composed)));
+        }
+        let mut local: BTreeSet<u32> = id.iter().copied().collect();
+        for (x, y) in [(id[0], id[1]), (id[1], id[2]), (id[0], id[2])] {
+            if let Some(path) = self.covis_path(x, y) {
+                for l in path {
+                    if local.len() >= self.params.query_landmarks {
+                        break;
+                    }
+                    local.insert(l);
+                }
+            }
+        }
+        // Fill up with the landmarks kept as neighbours by the most of those chosen.
+        while local.len() < self.params.query_landmarks {
+            let mut score: BTreeMap<u32, usize> = BTreeMap::new();
+            for l in &local {
+                for &m in self.adj.get(l).into_iter().flatten() {
+                    if !local.contains(&m) {
+                        *score.entry(m).or_insert(0) += 1;
+                    }
+                }
+            }
+            let Some((&best, _)) = score.iter().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(a.0)))
+            else {
+                break;
+            };
+            local.insert(best);
+        }
+        let ls: Vec<u32> = local.into_iter().collect();
+        let mut g = TripletGraph::new(GraphParams::default());
+        for i in 0..ls.len() {
+            for j in (i + 1)..ls.len() {
+                for k in (j + 1)..ls.len() {
+                    let t = [ls[i], ls[j], ls[k]];
+                    let known = self.get(t).map(|(d, _)| d.clone());
+                    g.observe(t, known)?;
+                }
+            }
+        }
+        let answer = if g.estimate(id)?.is_some() {
+            g.estimate(id)?.cloned()
+        } else {
+            let m = g.propagate(&PropMethod::Greedy)?;
+            let v = m.ids.iter().position(|t| *t == id);
+            v.filter(|&v| m.reached[v]).map(|v| m.dists[v].clone())
+        };
+        if let Ok(mut c) = self.cache.0.lock() {
+            c.insert(id, answer.clone());
+        }
+        Ok(answer.map(|d| (d, Source::Composed)))
+    }
+
+    /// The landmarks strictly between `a` and `b` on a shortest path of kept
+    /// co-visibility pairs (ties to lower ids), `None` when none joins them. `O(V + E)`.
+    fn covis_path(&self, a: u32, b: u32) -> Option<Vec<u32>> {
+        if a == b {
+            return Some(Vec::new());
+        }
+        let mut prev: BTreeMap<u32, u32> = BTreeMap::new();
+        let mut queue = std::collections::VecDeque::from([a]);
+        prev.insert(a, a);
+        while let Some(x) = queue.pop_front() {
+            if x == b {
+                break;
+            }
+            for &y in self.adj.get(&x).into_iter().flatten() {
+                if let std::collections::btree_map::Entry::Vacant(e) = prev.entry(y) {
+                    e.insert(x);
+                    queue.push_back(y);
+                }
+            }
+        }
+        if !prev.contains_key(&b) {
+            return None;
+        }
+        let mut path = Vec::new();
+        let mut x = prev[&b];
+        while x != a {
+            path.push(x);
+            x = prev[&x];
+        }
+        path.reverse();
+        Some(path)
+    }
+
+    /// Kept co-visibility pairs (`a < b`), the neighbourhood the graph is built on.
+    pub fn kept_pairs(&self) -> usize {
+        self.adj.values().map(BTreeSet::len).sum::<usize>() / 2
     }
 
     /// The estimate of a triplet (observed first, else composed).
@@ -729,5 +1024,124 @@ mod tests {
             ..QualMapParams::default()
         };
         assert!(QualMap::new(bad, 0).is_err());
+    }
+
+    /// A row of landmarks 1.5 m apart and a robot driving along it that sees those within
+    /// `range` of each pose (azimuths exact).
+    fn corridor_map(params: QualMapParams, landmarks: u32, range: f64) -> QualMap {
+        let lms: Vec<(u32, [f64; 2])> = (1..=landmarks)
+            .map(|i| (i, [1.5 * i as f64, if i % 2 == 0 { 1.0 } else { -1.2 }]))
+            .collect();
+        let mut m = QualMap::new(params, 3).unwrap();
+        for k in 0..(landmarks * 6) {
+            let x = 0.25 * k as f64;
+            let pose = [x, 0.1 * (k as f64 * 0.7).sin(), 0.05 * (k as f64).cos()];
+            let seen: Vec<(u32, [f64; 2])> = lms
+                .iter()
+                .copied()
+                .filter(|(_, p)| (p[0] - pose[0]).hypot(p[1] - pose[1]) <= range)
+                .collect();
+            m.add_keyframe(pose, &azimuths(pose, &seen)).unwrap();
+        }
+        m
+    }
+
+    #[test]
+    fn the_local_graph_keeps_fewer_triplets_than_the_dense_one_and_answers_the_rest() {
+        let local = corridor_map(QualMapParams::default(), 12, 4.0);
+        let dense = corridor_map(
+            QualMapParams {
+                dense: true,
+                incremental: false,
+                ..QualMapParams::default()
+            },
+            12,
+            4.0,
+        );
+        assert_eq!(dense.graph().num_nodes(), 220);
+        assert!(
+            local.graph().num_nodes() < 220,
+            "{}",
+            local.graph().num_nodes()
+        );
+        assert!(local.kept_pairs() > 0);
+        // The same views give the same observed estimates.
+        assert_eq!(local.observed(), dense.observed());
+        let mut local = local;
+        local.propagate(&PropMethod::Greedy).unwrap();
+        // A kept triplet is answered from the map; a far one on demand.
+        let (&kept, d) = local.observed().iter().next().unwrap();
+        assert_eq!(local.query(kept).unwrap().unwrap().0, *d);
+        let far = [1, 6, 12];
+        assert!(local.get(far).is_none());
+        let (d, src) = local.query(far).unwrap().expect("composed on demand");
+        assert_eq!(src, Source::Composed);
+        assert!((d.probs().iter().sum::<f64>() - 1.0).abs() < 1e-9);
+        // The cache gives the same answer; a non-canonical id is an error.
+        assert_eq!(local.query(far).unwrap().unwrap().0, d);
+        assert!(local.query([6, 1, 12]).is_err());
+        assert!(local.query([1, 1, 12]).is_err());
+        // A landmark never seen has no answer.
+        assert!(local.query([1, 2, 99]).unwrap().is_none());
+    }
+
+    #[test]
+    fn incremental_propagation_over_the_whole_graph_equals_a_full_pass() {
+        let params = QualMapParams {
+            repropagate_hops: 16,
+            ..QualMapParams::default()
+        };
+        let lms: Vec<(u32, [f64; 2])> = (1..=9)
+            .map(|i| (i, [1.5 * i as f64, if i % 2 == 0 { 1.0 } else { -1.2 }]))
+            .collect();
+        let mut inc = QualMap::new(params, 3).unwrap();
+        let mut full = QualMap::new(
+            QualMapParams {
+                incremental: false,
+                ..params
+            },
+            3,
+        )
+        .unwrap();
+        for k in 0..54 {
+            let x = 0.25 * k as f64;
+            let pose = [x, 0.1 * (k as f64 * 0.7).sin(), 0.05 * (k as f64).cos()];
+            let seen: Vec<(u32, [f64; 2])> = lms
+                .iter()
+                .copied()
+                .filter(|(_, p)| (p[0] - pose[0]).hypot(p[1] - pose[1]) <= 4.0)
+                .collect();
+            for m in [&mut inc, &mut full] {
+                m.add_keyframe(pose, &azimuths(pose, &seen)).unwrap();
+                if k % 9 == 8 {
+                    m.propagate(&PropMethod::Greedy).unwrap();
+                }
+            }
+        }
+        assert!(!full.composed().is_empty());
+        // Every node is within 16 factor steps of a change here, so the incremental pass
+        // pins nothing and must agree with the full one.
+        assert_eq!(inc.composed(), full.composed());
+    }
+
+    #[test]
+    fn neighbourhood_parameters_are_checked() {
+        for p in [
+            QualMapParams {
+                neighbours: 1,
+                ..QualMapParams::default()
+            },
+            QualMapParams {
+                query_landmarks: 2,
+                ..QualMapParams::default()
+            },
+            QualMapParams {
+                repropagate_hops: 17,
+                ..QualMapParams::default()
+            },
+        ] {
+            let e = p.validate().unwrap_err().to_string();
+            assert!(e.contains("qualmap."), "{e}");
+        }
     }
 }

@@ -10,6 +10,7 @@ pub mod bench_focused;
 pub mod bench_nbv;
 pub mod bench_propagation;
 pub mod bench_pursuit;
+pub mod bench_scale;
 pub mod bench_triplet;
 pub mod compose;
 pub mod edc;
