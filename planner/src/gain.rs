@@ -78,7 +78,7 @@ use rand_distr::{Distribution, StandardNormal};
 use rustc_hash::FxHashMap;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 /// Canonical triplet id `[a, b, c]` with a < b < c (AB:C).
 pub type TripletKey = [u32; 3];
@@ -356,35 +356,38 @@ pub fn belief_landmarks(belief: &Belief) -> BTreeMap<u32, LandmarkGauss> {
         .collect()
 }
 
-/// Surrogate covariance of landmark `l` triangulated from `views` (plus `extra`).
-fn view_covariance(
-    l: [f64; 2],
-    views: &[[f64; 2]],
-    extra: Option<[f64; 2]>,
-    p: &GainParams,
-) -> [[f64; 2]; 2] {
+/// Bearing-only Fisher information of one landmark at `l`: the prior plus every view,
+/// as `([m₀₀, m₀₁, m₁₁], views)`. O(V).
+fn view_information(l: [f64; 2], views: &[[f64; 2]], p: &GainParams) -> ([f64; 3], usize) {
     let lp = 1.0 / (p.prior_sigma * p.prior_sigma);
-    let mut m = [[lp, 0.0], [0.0, lp]];
-    let s2 = p.azimuth_sigma * p.azimuth_sigma;
-    let mut n = 0;
-    for v in views.iter().chain(extra.iter()) {
-        let dx = l[0] - v[0];
-        let dy = l[1] - v[1];
-        let r2 = (dx * dx + dy * dy).max(1e-6);
-        // n = (−dy, dx)/r ; n nᵀ / (σ² r²) = [dy², −dxdy; −dxdy, dx²] / (σ² r⁴)
-        let w = 1.0 / (s2 * r2 * r2);
-        m[0][0] += dy * dy * w;
-        m[0][1] -= dx * dy * w;
-        m[1][1] += dx * dx * w;
-        n += 1;
+    let mut m = ([lp, 0.0, lp], 0);
+    for v in views {
+        add_view_information(&mut m, l, *v, p);
     }
-    m[1][0] = m[0][1];
-    let det = (m[0][0] * m[1][1] - m[0][1] * m[1][0]).max(1e-300);
-    let mut c = [
-        [m[1][1] / det, -m[0][1] / det],
-        [-m[1][0] / det, m[0][0] / det],
-    ];
-    let infl = match n {
+    m
+}
+
+/// Add the information of one view from `v` of the landmark at `l`. O(1).
+fn add_view_information(m: &mut ([f64; 3], usize), l: [f64; 2], v: [f64; 2], p: &GainParams) {
+    let s2 = p.azimuth_sigma * p.azimuth_sigma;
+    let dx = l[0] - v[0];
+    let dy = l[1] - v[1];
+    let r2 = (dx * dx + dy * dy).max(1e-6);
+    // n = (−dy, dx)/r ; n nᵀ / (σ² r²) = [dy², −dxdy; −dxdy, dx²] / (σ² r⁴)
+    let w = 1.0 / (s2 * r2 * r2);
+    m.0[0] += dy * dy * w;
+    m.0[1] -= dx * dy * w;
+    m.0[2] += dx * dx * w;
+    m.1 += 1;
+}
+
+/// The position covariance of an information sum, inflated while fewer than three views
+/// exist. O(1).
+fn information_covariance(m: ([f64; 3], usize), p: &GainParams) -> [[f64; 2]; 2] {
+    let [m00, m01, m11] = m.0;
+    let det = (m00 * m11 - m01 * m01).max(1e-300);
+    let mut c = [[m11 / det, -m01 / det], [-m01 / det, m00 / det]];
+    let infl = match m.1 {
         0 | 1 => p.few_view_inflation[0],
         2 => p.few_view_inflation[1],
         _ => 1.0,
@@ -397,7 +400,7 @@ fn view_covariance(
     c
 }
 
-/// Surrogate ISC of a triplet at landmark positions `pos` with views (+ `extra`). O(S_i).
+/// Surrogate ISC of a triplet at landmark positions `pos` with views (+ `extra`). O(V + S_i).
 fn surrogate_isc(
     pos: [[f64; 2]; 3],
     views: &[[f64; 2]],
@@ -405,11 +408,29 @@ fn surrogate_isc(
     p: &GainParams,
     bank: &NoiseBank,
 ) -> f64 {
-    if views.is_empty() && extra.is_none() {
+    let info = pos.map(|l| {
+        let mut m = view_information(l, views, p);
+        if let Some(v) = extra {
+            add_view_information(&mut m, l, v, p);
+        }
+        m
+    });
+    surrogate_from_information(pos, info, p, bank)
+}
+
+/// Surrogate ISC of a triplet at landmark positions `pos` from the three landmarks'
+/// information sums: the state histogram of the inner draws. O(S_i).
+fn surrogate_from_information(
+    pos: [[f64; 2]; 3],
+    info: [([f64; 3], usize); 3],
+    p: &GainParams,
+    bank: &NoiseBank,
+) -> f64 {
+    if info[0].1 == 0 {
         return 0.0;
     }
     let g: [LandmarkGauss; 3] =
-        pos.map(|l| LandmarkGauss::new(l, view_covariance(l, views, extra, p)));
+        [0, 1, 2].map(|j| LandmarkGauss::new(pos[j], information_covariance(info[j], p)));
     let mut hist = [0u32; NUM_STATES];
     let mut total = 0u32;
     for z in &bank.inner {
@@ -601,9 +622,10 @@ pub struct GainContext<'a> {
     levels: FxHashMap<Tri, f64>,
     /// Composition level of unseen triplets now (only levels > 0).
     composed: FxHashMap<Tri, f64>,
-    /// Present surrogate ISC per triplet, computed on first use (a pure function of the
-    /// triplet, so the cache does not change any result).
-    pre: Mutex<FxHashMap<Tri, f64>>,
+    /// Present surrogate ISC per triplet and its landmarks' information sums per outer
+    /// draw, computed on first use (a pure function of the triplet, so the cache does not
+    /// change any result; a candidate's view then adds one rank-one term per landmark).
+    pre: Mutex<FxHashMap<Tri, Arc<PreSurrogate>>>,
     /// Record of each recorded triplet.
     rec: FxHashMap<Tri, &'a TripletRecord>,
     /// Known triplets (level > 0) by each of their three landmark pairs: the third
@@ -715,22 +737,48 @@ impl<'a> GainContext<'a> {
         self.levels.get(t).copied().unwrap_or(0.0)
     }
 
-    /// Present surrogate ISC of a triplet (cached).
+    /// Present surrogate ISC of a sorted triplet (cached).
     fn pre_isc(&self, t: Tri) -> f64 {
-        if let Some(v) = self.pre.lock().ok().and_then(|m| m.get(&t).copied()) {
+        self.pre_surrogate(t).isc
+    }
+
+    /// The present surrogate of a sorted triplet (cached): ISC and information sums.
+    fn pre_surrogate(&self, t: Tri) -> Arc<PreSurrogate> {
+        if let Some(v) = self.pre.lock().ok().and_then(|m| m.get(&t).cloned()) {
             return v;
         }
-        let v = self.surrogate_idx(t, None);
+        let empty: Vec<[f64; 2]> = Vec::new();
+        let views = self.rec.get(&t).map(|r| &r.views).unwrap_or(&empty);
+        let ns = self.bank.outer.len();
+        let mut info = Vec::with_capacity(ns);
+        let mut acc = 0.0;
+        for s in 0..ns {
+            let pos = [
+                self.outer[t[0]][s],
+                self.outer[t[1]][s],
+                self.outer[t[2]][s],
+            ];
+            let m = pos.map(|l| view_information(l, views, self.params));
+            acc += surrogate_from_information(pos, m, self.params, &self.bank);
+            info.push(m);
+        }
+        let v = Arc::new(PreSurrogate {
+            isc: acc / ns as f64,
+            info,
+        });
         if let Ok(mut m) = self.pre.lock() {
-            m.insert(t, v);
+            m.insert(t, Arc::clone(&v));
         }
         v
     }
 
+    /// Surrogate ISC of a sorted triplet with its recorded views (+ `extra`), averaged
+    /// over the outer draws. O(S_o·S_i) once the triplet's information is cached.
     fn surrogate_idx(&self, ix: [usize; 3], extra: Option<[f64; 2]>) -> f64 {
-        let empty: Vec<[f64; 2]> = Vec::new();
-        let t = sort3(ix[0], ix[1], ix[2]);
-        let views = self.rec.get(&t).map(|r| &r.views).unwrap_or(&empty);
+        let pre = self.pre_surrogate(ix);
+        let Some(q) = extra else {
+            return pre.isc;
+        };
         let ns = self.bank.outer.len();
         let mut acc = 0.0;
         for s in 0..ns {
@@ -739,7 +787,11 @@ impl<'a> GainContext<'a> {
                 self.outer[ix[1]][s],
                 self.outer[ix[2]][s],
             ];
-            acc += surrogate_isc(pos, views, extra, self.params, &self.bank);
+            let mut m = pre.info[s];
+            for j in 0..3 {
+                add_view_information(&mut m[j], pos[j], q, self.params);
+            }
+            acc += surrogate_from_information(pos, m, self.params, &self.bank);
         }
         acc / ns as f64
     }
@@ -1183,6 +1235,13 @@ fn thin_views(views: &[[f64; 2]], max: usize) -> Vec<[f64; 2]> {
 
 /// A triplet by its three landmark indices, sorted ascending.
 type Tri = [usize; 3];
+
+/// The cached present surrogate of one triplet: its ISC, and per outer draw the three
+/// landmarks' information sums (prior + recorded views).
+struct PreSurrogate {
+    isc: f64,
+    info: Vec<[([f64; 3], usize); 3]>,
+}
 
 /// The sorted triple {i, j, k}.
 fn sort3(i: usize, j: usize, k: usize) -> Tri {
