@@ -34,7 +34,7 @@
 //! so the result does not depend on the thread count).
 //!
 //! **The kept graph (co-visibility neighbourhood).** Two landmarks are co-visible when a
-//! keyframe saw both; each landmark keeps as neighbours the `neighbours` (default 8)
+//! keyframe saw both; each landmark keeps as neighbours the `neighbours` (default 12)
 //! landmarks it was seen together with in the most keyframes (ties to the lower id), and
 //! a pair is kept when either end keeps it (kept pairs are never dropped). The graph's
 //! nodes are the observed triplets and every canonical triplet whose three pairs are kept
@@ -183,7 +183,7 @@ impl Default for QualMapParams {
             compose: true,
             fast_sigma_scale: 1.0,
             dense: false,
-            neighbours: 8,
+            neighbours: 12,
             incremental: true,
             repropagate_hops: 2,
             query_landmarks: 12,
