@@ -349,3 +349,70 @@ pub fn explore_with_map(
     };
     Ok((record, robot_map))
 }
+
+/// Which landmark measurements the robot's camera gives (`--sensor`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+#[non_exhaustive]
+pub enum SensorMode {
+    /// Bearing and range to every landmark seen (a depth camera; the default).
+    #[default]
+    RangeBearing,
+    /// Bearings only, as from a monocular camera: no range is used anywhere for landmarks
+    /// (the EKF initialises them from bearings, the qualitative map uses none). The range
+    /// scanner still maps the obstacles.
+    Bearing,
+}
+
+impl SensorMode {
+    /// The mode's name as the command line spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            SensorMode::RangeBearing => "range-bearing",
+            SensorMode::Bearing => "bearing",
+        }
+    }
+
+    /// Set the parameters of a simulated run for this mode: with `Bearing` the simulated
+    /// camera reports no ranges (`sim.camera_range`) and the qualitative map uses none
+    /// (`qualmap.ranges`). `RangeBearing` leaves them as they are.
+    pub fn apply(self, params: &mut ExploreParams) {
+        if self == SensorMode::Bearing {
+            params.sim.camera_range = false;
+            params.core.qualmap.ranges = false;
+        }
+    }
+}
+
+impl std::str::FromStr for SensorMode {
+    type Err = EvalError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "range-bearing" => Ok(SensorMode::RangeBearing),
+            "bearing" => Ok(SensorMode::Bearing),
+            other => Err(EvalError::param(
+                "sensor",
+                format!("unknown sensor `{other}` (expected range-bearing or bearing)"),
+            )),
+        }
+    }
+}
+
+#[cfg(test)]
+mod sensor_tests {
+    use super::*;
+
+    #[test]
+    fn bearing_mode_turns_every_landmark_range_off() {
+        let mut p = ExploreParams::default();
+        "range-bearing".parse::<SensorMode>().unwrap().apply(&mut p);
+        assert_eq!(p, ExploreParams::default());
+        let m: SensorMode = "bearing".parse().unwrap();
+        assert_eq!(m.name(), "bearing");
+        m.apply(&mut p);
+        assert!(!p.sim.camera_range && !p.core.qualmap.ranges);
+        let e = "sonar".parse::<SensorMode>().unwrap_err().to_string();
+        assert!(e.contains("sonar"), "{e}");
+    }
+}

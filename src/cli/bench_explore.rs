@@ -55,6 +55,10 @@ pub struct Args {
     /// fields keep their defaults; the other flags override it).
     #[arg(long)]
     pub params: Option<PathBuf>,
+    /// Landmark sensor: `range-bearing` (a depth camera) or `bearing` (a monocular
+    /// camera: no range is used for landmarks anywhere; the scanner still maps obstacles).
+    #[arg(long, default_value = "range-bearing")]
+    pub sensor: String,
     /// Output directory of the table and the plot.
     #[arg(long, default_value = "qexplore-out/bench")]
     pub out: PathBuf,
@@ -207,6 +211,10 @@ pub fn run(args: Args) -> CliResult {
         return Err(CliError::bad("--seeds: must be at least 1"));
     }
     let mut params = load_params(args.params.as_deref())?;
+    args.sensor
+        .parse::<eval::explore::SensorMode>()
+        .map_err(|e| CliError::bad(format!("--sensor: {e}")))?
+        .apply(&mut params);
     if let Some(m) = args.max_steps {
         if m == 0 {
             return Err(CliError::bad("--max-steps: must be at least 1"));

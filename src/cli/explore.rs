@@ -41,6 +41,10 @@ pub struct Args {
     /// fields keep their defaults; the other flags override it).
     #[arg(long)]
     pub params: Option<PathBuf>,
+    /// Landmark sensor: `range-bearing` (a depth camera) or `bearing` (a monocular
+    /// camera: no range is used for landmarks anywhere; the scanner still maps obstacles).
+    #[arg(long, default_value = "range-bearing")]
+    pub sensor: String,
     /// Known obstacle map: `surfaces` (scan segments) or `tfg` (topological feature graph).
     #[arg(long, default_value = "surfaces")]
     pub map: String,
@@ -215,6 +219,10 @@ pub fn run(args: Args) -> CliResult {
     let world = args.world.load()?;
     let policy = parse_policy(&args.policy)?;
     let mut params = load_params(args.params.as_deref())?;
+    args.sensor
+        .parse::<eval::explore::SensorMode>()
+        .map_err(|e| CliError::bad(format!("--sensor: {e}")))?
+        .apply(&mut params);
     if let Some(m) = args.max_steps {
         if m == 0 {
             return Err(CliError::bad("--max-steps: must be at least 1"));
