@@ -65,6 +65,10 @@ pub struct BenchRun {
     pub elapsed_ms: f64,
     /// `(path length, mean ISC, map accuracy)` at every decision and at the end.
     pub curve: Vec<(f64, f64, f64)>,
+    /// Proper scores of the observed estimates at the end.
+    pub observed: crate::record::SourceScore,
+    /// Proper scores of the composed estimates at the end.
+    pub composed: crate::record::SourceScore,
 }
 
 impl BenchRun {
@@ -108,6 +112,8 @@ impl BenchRun {
             planning_median_ms: rec.planning_ms.median,
             planning_max_ms: rec.planning_ms.max,
             decisions: rec.steps.len(),
+            observed: f.observed,
+            composed: f.composed,
             stop_reason: rec.stop_reason.clone(),
             elapsed_ms: rec.elapsed_ms,
             curve,

@@ -312,3 +312,79 @@ fn bench_draw<DB: DrawingBackend>(
     root.present().map_err(e)?;
     Ok(())
 }
+
+/// Reliability diagrams as SVG: for the observed and the composed estimates, accuracy
+/// against mean top probability per bin, one line per `(name, observed, composed)` entry
+/// (a policy), with the diagonal of perfect calibration; ECE in the legend. `O(bins)`.
+pub fn reliability_svg(
+    entries: &[(
+        String,
+        crate::record::SourceScore,
+        crate::record::SourceScore,
+    )],
+) -> Result<String, EvalError> {
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (1000, 460)).into_drawing_area();
+        let e = |x: DrawingAreaErrorKind<std::io::Error>| x.to_string();
+        let draw = || -> Result<(), String> {
+            root.fill(&WHITE).map_err(e)?;
+            let root = root
+                .titled(
+                    "reliability of the map's estimates (top probability)",
+                    ("sans-serif", 16),
+                )
+                .map_err(e)?;
+            let panels = root.split_evenly((1, 2));
+            for (pi, area) in panels.iter().enumerate() {
+                let label = if pi == 0 { "observed" } else { "composed" };
+                let mut chart = ChartBuilder::on(area)
+                    .margin(12)
+                    .x_label_area_size(35)
+                    .y_label_area_size(45)
+                    .caption(label, ("sans-serif", 15))
+                    .build_cartesian_2d(0.0..1.0, 0.0..1.0)
+                    .map_err(e)?;
+                chart
+                    .configure_mesh()
+                    .x_desc("mean top probability")
+                    .y_desc("accuracy")
+                    .draw()
+                    .map_err(e)?;
+                chart
+                    .draw_series(LineSeries::new(
+                        vec![(0.0, 0.0), (1.0, 1.0)],
+                        BLACK.mix(0.4).stroke_width(1),
+                    ))
+                    .map_err(e)?;
+                for (k, (name, obs, comp)) in entries.iter().enumerate() {
+                    let s = if pi == 0 { obs } else { comp };
+                    let c = SERIES_COLOURS[k % SERIES_COLOURS.len()];
+                    let pts: Vec<(f64, f64)> =
+                        s.reliability.bins().iter().map(|b| (b[0], b[1])).collect();
+                    chart
+                        .draw_series(LineSeries::new(pts.clone(), c.stroke_width(2)))
+                        .map_err(e)?
+                        .label(format!("{name} (n = {}, ECE {:.3})", s.triplets, s.ece))
+                        .legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2))
+                        });
+                    chart
+                        .draw_series(pts.into_iter().map(|p| Circle::new(p, 3, c.filled())))
+                        .map_err(e)?;
+                }
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.8))
+                    .border_style(BLACK)
+                    .position(SeriesLabelPosition::UpperLeft)
+                    .draw()
+                    .map_err(e)?;
+            }
+            root.present().map_err(e)?;
+            Ok(())
+        };
+        draw().map_err(|m| EvalError::Upstream(format!("plotting reliability: {m}")))?;
+    }
+    Ok(out)
+}

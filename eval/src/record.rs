@@ -10,7 +10,10 @@
 //! any estimate (observed or composed); `map_accuracy` is the fraction of those whose
 //! most probable state is the truth (0 when none is estimated); `mean_isc` is the mean of
 //! ISC = 1 − H/ln 20 over *all* canonical triplets, 0 where unknown; `mean_dmse` is the
-//! mean DMSE = √Σ(Pᵢ − [i = g])² over the estimated ones (0 when none).
+//! mean DMSE = √Σ(Pᵢ − [i = g])² over the estimated ones (0 when none). Per source
+//! (observed, composed), [`SourceScore`] gives the proper scores: accuracy, Brier
+//! `Σᵢ (Pᵢ − [i = g])²` (uniform = 0.95), log score `ln max(P_g, 10⁻⁶)`, and the expected
+//! calibration error over 10 bins of the top probability with its reliability diagram.
 
 use std::collections::BTreeMap;
 
@@ -40,6 +43,72 @@ pub struct FinalScore {
     pub triplets_observed: usize,
     /// Fraction of observed canonical triplets whose argmax is the truth.
     pub observed_accuracy: f64,
+    /// Proper scores of the observed estimates.
+    #[serde(default)]
+    pub observed: SourceScore,
+    /// Proper scores of the composed (predicted) estimates.
+    #[serde(default)]
+    pub composed: SourceScore,
+}
+
+/// Proper scores of the estimates of one source against the truth.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct SourceScore {
+    /// Estimates scored.
+    pub triplets: usize,
+    /// Fraction whose most probable state is the truth.
+    pub accuracy: f64,
+    /// Mean Brier score `Σᵢ (pᵢ − [i = truth])²` (uniform = 0.95).
+    pub brier: f64,
+    /// Mean log score `ln max(p(truth), 10⁻⁶)` (0 perfect, ≈ −3.0 uniform).
+    pub log_score: f64,
+    /// Expected calibration error over 10 bins of the top probability.
+    pub ece: f64,
+    /// The reliability diagram behind `ece`.
+    pub reliability: qmap::metrics::Reliability,
+}
+
+impl SourceScore {
+    /// Scores of `(estimate, truth)` pairs. `O(20·m)`.
+    pub fn of<'a>(pairs: impl IntoIterator<Item = (&'a Dist, State)>) -> SourceScore {
+        let mut s = SourceScore::default();
+        for (d, g) in pairs {
+            s.triplets += 1;
+            s.accuracy += f64::from(u8::from(d.argmax() == g));
+            s.brier += qmap::metrics::brier(d, g);
+            s.log_score += qmap::metrics::log_score(d, g);
+            s.reliability.add(d, g);
+        }
+        if s.triplets > 0 {
+            let n = s.triplets as f64;
+            s.accuracy /= n;
+            s.brier /= n;
+            s.log_score /= n;
+        }
+        s.ece = s.reliability.ece();
+        s
+    }
+
+    /// Pool several scores (means weighted by their counts, diagrams merged). `O(k)`.
+    pub fn pool<'a>(parts: impl IntoIterator<Item = &'a SourceScore>) -> SourceScore {
+        let mut s = SourceScore::default();
+        for p in parts {
+            let n = p.triplets as f64;
+            s.triplets += p.triplets;
+            s.accuracy += p.accuracy * n;
+            s.brier += p.brier * n;
+            s.log_score += p.log_score * n;
+            s.reliability.merge(&p.reliability);
+        }
+        if s.triplets > 0 {
+            let n = s.triplets as f64;
+            s.accuracy /= n;
+            s.brier /= n;
+            s.log_score /= n;
+        }
+        s.ece = s.reliability.ece();
+        s
+    }
 }
 
 /// Median and maximum wall time of a planning decision (ms).
@@ -230,10 +299,16 @@ pub fn score_estimates(
         ..Default::default()
     };
     let (mut correct, mut obs_correct, mut isc_sum, mut dmse_sum) = (0usize, 0usize, 0.0, 0.0);
+    let mut observed: Vec<(&Dist, State)> = Vec::new();
+    let mut composed: Vec<(&Dist, State)> = Vec::new();
     for (id, g) in truth {
         let Some((e, d)) = by_id.get(id) else {
             continue;
         };
+        match e.source {
+            Source::Observed => observed.push((d, *g)),
+            _ => composed.push((d, *g)),
+        }
         s.triplets_estimated += 1;
         let ok = d.argmax() == *g;
         correct += ok as usize;
@@ -254,6 +329,8 @@ pub fn score_estimates(
     if total > 0 {
         s.mean_isc = isc_sum / total as f64;
     }
+    s.observed = SourceScore::of(observed);
+    s.composed = SourceScore::of(composed);
     Ok(s)
 }
 

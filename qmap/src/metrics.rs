@@ -90,7 +90,7 @@ pub const ECE_BINS: usize = 10;
 /// Reliability diagram of the top probability: 10 equal bins of [0, 1] (the last closed),
 /// each with the count, the summed top probability and the number of estimates whose top
 /// state (ties to the lowest number) is the truth. O(20) per estimate.
-#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Reliability {
     /// Estimates per bin.
     pub count: [usize; ECE_BINS],

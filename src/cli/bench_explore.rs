@@ -80,6 +80,10 @@ struct Group {
     map_accuracy: f64,
     mean_isc: f64,
     planning_median_ms: f64,
+    /// Proper scores of the observed estimates, pooled over the runs.
+    observed_scores: eval::record::SourceScore,
+    /// Proper scores of the composed estimates, pooled over the runs.
+    composed_scores: eval::record::SourceScore,
 }
 
 #[derive(Serialize)]
@@ -274,6 +278,8 @@ pub fn run(args: Args) -> CliResult {
                     &g.iter().map(|r| r.planning_median_ms).collect::<Vec<_>>(),
                 )
                 .unwrap_or(0.0),
+                observed_scores: eval::record::SourceScore::pool(g.iter().map(|r| &r.observed)),
+                composed_scores: eval::record::SourceScore::pool(g.iter().map(|r| &r.composed)),
             });
         }
     }
@@ -335,6 +341,23 @@ pub fn run(args: Args) -> CliResult {
             g.planning_median_ms
         ));
     }
+    table.push_str("\nProper scores per source (pooled over the runs; Brier: uniform = 0.95; ECE over 10 bins of the top probability):\n\n| policy | world | observed | obs. acc. | obs. Brier | obs. ECE | composed | comp. acc. | comp. Brier | comp. ECE |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    for g in &groups {
+        let (o, c) = (&g.observed_scores, &g.composed_scores);
+        table.push_str(&format!(
+            "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {:.3} | {:.3} | {:.3} |\n",
+            g.policy,
+            g.world,
+            o.triplets,
+            o.accuracy,
+            o.brier,
+            o.ece,
+            c.triplets,
+            c.accuracy,
+            c.brier,
+            c.ece
+        ));
+    }
     if !ratios.is_empty() {
         table.push_str("\nnbv / frontier mean ISC at equal path length:\n\n| world | seed | length (m) | ISC nbv | ISC frontier | ratio |\n|---|---|---|---|---|---|\n");
         for r in &ratios {
@@ -363,6 +386,13 @@ pub fn run(args: Args) -> CliResult {
         ),
     )
     .map_err(|e| CliError::Internal(e.into()))?;
+    let reliability: Vec<(String, eval::record::SourceScore, eval::record::SourceScore)> = groups
+        .iter()
+        .filter(|g| g.world == "all")
+        .map(|g| (g.policy.clone(), g.observed_scores, g.composed_scores))
+        .collect();
+    let reliability_svg =
+        eval::plot::reliability_svg(&reliability).map_err(|e| CliError::Internal(e.into()))?;
     let out = Output {
         seeds: args.seeds,
         worlds: worlds.iter().map(|w| w.name.clone()).collect(),
@@ -382,6 +412,7 @@ pub fn run(args: Args) -> CliResult {
         &[
             ("bench_explore.md", table.clone().into_bytes()),
             ("bench_explore.svg", svg.into_bytes()),
+            ("bench_reliability.svg", reliability_svg.into_bytes()),
             ("bench_explore.json", json),
         ],
     )?;
