@@ -3,6 +3,7 @@
 /// Everything that can go wrong in `eval`: an invalid or unreadable world, a bad
 /// parameter, or a failure reported by another qexplore crate.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum EvalError {
     /// A world failed validation; `field` names the offending part
     /// (for example `obstacles[2].polygon`).
@@ -34,12 +35,12 @@ pub enum EvalError {
         known: String,
     },
     /// A parameter (of the simulator, a run, a policy) is out of range.
-    #[error("invalid parameter {field}: {msg}")]
+    #[error("invalid parameter {field}: {reason}")]
     InvalidParam {
         /// The parameter's name.
         field: String,
         /// What is wrong with it.
-        msg: String,
+        reason: String,
     },
     /// A failure inside another qexplore crate, with its message.
     #[error("{0}")]
@@ -95,10 +96,10 @@ impl EvalError {
     }
 
     /// Shorthand for [`EvalError::InvalidParam`].
-    pub fn param(field: impl Into<String>, msg: impl Into<String>) -> Self {
+    pub fn param(field: impl Into<String>, reason: impl Into<String>) -> Self {
         EvalError::InvalidParam {
             field: field.into(),
-            msg: msg.into(),
+            reason: reason.into(),
         }
     }
 }

@@ -32,8 +32,13 @@ use crate::world::World;
 
 /// Parameters of a simulated exploration: the core's (at the top level, as in a params
 /// file: `{"qualmap": {...}, "nbv": {...}, "max_steps": 60}`) and the simulator's (`sim`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
-#[serde(default)]
+///
+/// Deserialisation is strict at every depth: an unknown field or a value of the wrong
+/// type is an error naming its full path (`qualmap.typo_field`, `sim.dt`). The core's
+/// fields are not a serde `flatten` (which would silently drop unknown keys and the
+/// paths of nested errors) but an explicit split: `sim` goes to [`SimParams`], every
+/// other key to [`ExplorerParams`], both deserialised with their paths tracked.
+#[derive(Debug, Clone, PartialEq, Serialize, Default)]
 pub struct ExploreParams {
     /// The exploration core's parameters.
     #[serde(flatten)]
@@ -42,14 +47,32 @@ pub struct ExploreParams {
     pub sim: SimParams,
 }
 
+impl<'de> Deserialize<'de> for ExploreParams {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error as _;
+        let mut map = serde_json::Map::<String, serde_json::Value>::deserialize(d)?;
+        let sim = match map.remove("sim") {
+            Some(v) => {
+                crate::params::from_value_at::<SimParams>(v, "sim").map_err(D::Error::custom)?
+            }
+            None => SimParams::default(),
+        };
+        let core =
+            crate::params::from_value_at::<ExplorerParams>(serde_json::Value::Object(map), "")
+                .map_err(D::Error::custom)?;
+        Ok(ExploreParams { core, sim })
+    }
+}
+
 /// A planner-side parameter error as an [`EvalError`] naming the field.
 pub fn param_error(e: PlannerError) -> EvalError {
     match e {
-        PlannerError::Invalid { field, reason } => EvalError::param(field, reason),
-        PlannerError::NotFinite { field } => EvalError::param(field, "must be a finite number"),
-        PlannerError::Qmap(QmapError::InvalidParam { name, reason }) => {
-            EvalError::param(name, reason)
-        }
+        PlannerError::InvalidParam { field, reason } => EvalError::param(field, reason),
+        PlannerError::NonFinite { field } => EvalError::param(field, "must be a finite number"),
+        PlannerError::Qmap(QmapError::InvalidParam {
+            field: name,
+            reason,
+        }) => EvalError::param(name, reason),
         other => EvalError::from(other),
     }
 }

@@ -52,6 +52,7 @@ pub mod explore;
 pub mod geom;
 pub mod mapserver;
 pub mod mrclam;
+pub mod params;
 pub mod plot;
 pub mod reach;
 pub mod record;

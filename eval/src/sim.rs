@@ -53,7 +53,7 @@ use crate::world::{Pose, World};
 
 /// Odometry noise: variance per metre and per radian of each tick's motion.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct OdomNoise {
     /// Translation variance per metre travelled (m²/m).
     pub trans_per_m: f64,
@@ -79,7 +79,7 @@ impl Default for OdomNoise {
 
 /// Simulator parameters (the robot and sensor specifications come from the world).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SimParams {
     /// Fixed tick (s).
     pub dt: f64,

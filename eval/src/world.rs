@@ -65,7 +65,7 @@ pub struct Pose {
 
 /// The robot: a disc with speed and yaw-rate limits.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct RobotSpec {
     /// Disc radius (m).
     pub radius: f64,
@@ -87,7 +87,7 @@ impl Default for RobotSpec {
 
 /// The bearing camera and range sensor.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SensorSpec {
     /// Field of view in degrees, centred on the heading, in (0, 360].
     pub fov_deg: f64,

@@ -37,7 +37,7 @@ use std::collections::BTreeMap;
 /// Odometry noise: variance per metre and per radian of each reading's motion (the same
 /// model as the simulator's, so a filter with matching parameters is consistent).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct OdometryNoise {
     /// Translation variance per metre (m²/m).
     pub trans_per_m: f64,
@@ -71,7 +71,7 @@ impl OdometryNoise {
 
 /// Camera / range sensor noise and reach.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SensorNoise {
     /// Bearing standard deviation (rad).
     pub bearing_sigma: f64,
@@ -96,7 +96,7 @@ impl Default for SensorNoise {
 
 /// Parameters of the belief.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct BeliefParams {
     /// Odometry noise model.
     pub odometry: OdometryNoise,
@@ -374,7 +374,7 @@ impl Belief {
     /// landmarks. O(n²).
     ///
     /// # Errors
-    /// [`PlannerError::NotFinite`] for a non-finite measurement,
+    /// [`PlannerError::NonFinite`] for a non-finite measurement,
     /// [`PlannerError::NotPositiveDefinite`] for a bad covariance.
     pub fn update_pose(&mut self, z: Pose2, cov: Matrix3<f64>) -> Result<bool, PlannerError> {
         check_finite("pose measurement", &[z.x, z.y, z.theta])?;

@@ -43,7 +43,7 @@ pub struct Candidate {
 
 /// Parameters of the generation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct CandidateParams {
     /// Ring radii around landmarks (m).
     pub ring_radii: Vec<f64>,
@@ -75,7 +75,7 @@ impl CandidateParams {
     /// `min_distance` finite and ≥ 0. O(R) for R rings.
     ///
     /// # Errors
-    /// [`PlannerError::Invalid`] / [`PlannerError::NotFinite`] naming the first bad field.
+    /// [`PlannerError::InvalidParam`] / [`PlannerError::NonFinite`] naming the first bad field.
     pub fn validate(&self) -> Result<(), PlannerError> {
         let n = self.ring_radii.len();
         if !(1..=64).contains(&n) {
@@ -241,9 +241,8 @@ mod tests {
 
     fn field_of(p: &CandidateParams) -> String {
         match p.validate() {
-            Err(PlannerError::Invalid { field, .. }) | Err(PlannerError::NotFinite { field }) => {
-                field
-            }
+            Err(PlannerError::InvalidParam { field, .. })
+            | Err(PlannerError::NonFinite { field }) => field,
             other => panic!("expected a parameter error, got {other:?}"),
         }
     }

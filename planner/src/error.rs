@@ -4,16 +4,17 @@ use thiserror::Error;
 
 /// Every way a planner call can fail. Messages name the offending field or id.
 #[derive(Debug, Error, Clone, PartialEq)]
+#[non_exhaustive]
 pub enum PlannerError {
     /// An input number was NaN or infinite.
     #[error("{field} is not a finite number")]
-    NotFinite {
+    NonFinite {
         /// Name of the offending field.
         field: String,
     },
     /// A parameter or input was out of its allowed range.
-    #[error("invalid {field}: {reason}")]
-    Invalid {
+    #[error("invalid parameter {field}: {reason}")]
+    InvalidParam {
         /// Name of the offending field.
         field: String,
         /// Why it is invalid.
@@ -46,9 +47,9 @@ pub enum PlannerError {
 }
 
 impl PlannerError {
-    /// Shorthand for [`PlannerError::Invalid`].
+    /// Shorthand for [`PlannerError::InvalidParam`].
     pub fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Self {
-        PlannerError::Invalid {
+        PlannerError::InvalidParam {
             field: field.into(),
             reason: reason.into(),
         }
@@ -58,7 +59,7 @@ impl PlannerError {
 /// Check that every value is finite, naming `field` otherwise.
 pub(crate) fn check_finite(field: &str, values: &[f64]) -> Result<(), PlannerError> {
     if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-        return Err(PlannerError::NotFinite {
+        return Err(PlannerError::NonFinite {
             field: format!("{field}[{i}]"),
         });
     }
@@ -68,7 +69,7 @@ pub(crate) fn check_finite(field: &str, values: &[f64]) -> Result<(), PlannerErr
 /// Check that `v` is finite and in `[lo, hi]` (`hi` may be infinite), naming `field`.
 pub(crate) fn check_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), PlannerError> {
     if !v.is_finite() {
-        return Err(PlannerError::NotFinite {
+        return Err(PlannerError::NonFinite {
             field: field.to_string(),
         });
     }
@@ -86,7 +87,7 @@ pub(crate) fn check_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), P
 /// Check that `v` is finite and strictly positive, naming `field`.
 pub(crate) fn check_positive(field: &str, v: f64) -> Result<(), PlannerError> {
     if !v.is_finite() {
-        return Err(PlannerError::NotFinite {
+        return Err(PlannerError::NonFinite {
             field: field.to_string(),
         });
     }
@@ -111,11 +112,11 @@ pub(crate) fn check_count(field: &str, v: usize, lo: usize, hi: usize) -> Result
 /// structs name their field relative to the outer struct); other errors pass unchanged.
 pub(crate) fn within(prefix: &str, e: PlannerError) -> PlannerError {
     match e {
-        PlannerError::Invalid { field, reason } => PlannerError::Invalid {
+        PlannerError::InvalidParam { field, reason } => PlannerError::InvalidParam {
             field: format!("{prefix}.{field}"),
             reason,
         },
-        PlannerError::NotFinite { field } => PlannerError::NotFinite {
+        PlannerError::NonFinite { field } => PlannerError::NonFinite {
             field: format!("{prefix}.{field}"),
         },
         other => other,

@@ -232,7 +232,7 @@ pub fn path_collision_probabilities(
 
 /// Parameters of stage 1.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct FocusParams {
     /// Robot radius (m).
     pub robot_radius: f64,
@@ -556,7 +556,7 @@ pub fn brute_force_select(
 
 /// Solver settings of the relaxation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct RelaxationSettings {
     /// Maximum interior-point iterations.
     pub max_iter: u32,

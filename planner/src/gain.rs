@@ -157,7 +157,7 @@ impl TripletMap {
 
 /// Parameters of the gain model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct GainParams {
     /// Bearing noise σφ of the camera (rad).
     pub azimuth_sigma: f64,
@@ -236,7 +236,7 @@ impl GainParams {
     /// named as `estimator.<field>`). `seed` is free. O(1).
     ///
     /// # Errors
-    /// [`PlannerError::Invalid`] / [`PlannerError::NotFinite`] naming the first bad field.
+    /// [`PlannerError::InvalidParam`] / [`PlannerError::NonFinite`] naming the first bad field.
     pub fn validate(&self) -> Result<(), PlannerError> {
         use std::f64::consts::PI;
         check_positive("azimuth_sigma", self.azimuth_sigma)?;
@@ -262,9 +262,10 @@ impl GainParams {
         check_range("min_view_gain", self.min_view_gain, 0.0, 1.0)?;
         check_range("saturation", self.saturation, 0.0, 1.0)?;
         self.estimator.validate().map_err(|e| match e {
-            qmap::error::QmapError::InvalidParam { name, reason } => {
-                PlannerError::invalid(format!("estimator.{name}"), reason)
-            }
+            qmap::error::QmapError::InvalidParam {
+                field: name,
+                reason,
+            } => PlannerError::invalid(format!("estimator.{name}"), reason),
             other => PlannerError::invalid("estimator", other.to_string()),
         })
     }
@@ -1206,9 +1207,8 @@ mod tests {
     fn params_validate_accepts_defaults_and_names_bad_fields() {
         assert!(GainParams::default().validate().is_ok());
         let field_of = |p: GainParams| match p.validate() {
-            Err(PlannerError::Invalid { field, .. }) | Err(PlannerError::NotFinite { field }) => {
-                field
-            }
+            Err(PlannerError::InvalidParam { field, .. })
+            | Err(PlannerError::NonFinite { field }) => field,
             other => panic!("expected a parameter error, got {other:?}"),
         };
         let d = GainParams::default;

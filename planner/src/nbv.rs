@@ -38,7 +38,7 @@ use topo_graph::{DiscChecker, ObstacleSet, Point};
 
 /// Weights and switches of the decision.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct NbvParams {
     /// Candidate generation.
     pub candidates: CandidateParams,
@@ -110,7 +110,7 @@ impl NbvParams {
     /// ≤ 100 000 and ≥ 1 when `grow_rounds` > 0. O(R) for R candidate rings.
     ///
     /// # Errors
-    /// [`PlannerError::Invalid`] / [`PlannerError::NotFinite`] naming the first bad field.
+    /// [`PlannerError::InvalidParam`] / [`PlannerError::NonFinite`] naming the first bad field.
     pub fn validate(&self) -> Result<(), PlannerError> {
         self.candidates
             .validate()
@@ -130,9 +130,10 @@ impl NbvParams {
         check_range("path_step", self.path_step, 0.01, f64::INFINITY)?;
         check_count("report_top", self.report_top, 1, usize::MAX)?;
         self.prm.validate().map_err(|e| match e {
-            topo_graph::TopoError::InvalidParameter { name, reason } => {
-                PlannerError::invalid(format!("prm.{name}"), reason)
-            }
+            topo_graph::TopoError::InvalidParam {
+                field: name,
+                reason,
+            } => PlannerError::invalid(format!("prm.{name}"), reason),
             other => PlannerError::invalid("prm", other.to_string()),
         })?;
         check_range(
@@ -451,9 +452,8 @@ mod tests {
 
     fn field_of(r: Result<(), PlannerError>) -> String {
         match r {
-            Err(PlannerError::Invalid { field, .. }) | Err(PlannerError::NotFinite { field }) => {
-                field
-            }
+            Err(PlannerError::InvalidParam { field, .. })
+            | Err(PlannerError::NonFinite { field }) => field,
             other => panic!("expected a parameter error, got {other:?}"),
         }
     }

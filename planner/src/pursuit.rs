@@ -51,7 +51,7 @@ impl Clearance for NoObstacles {
 
 /// Parameters of the regulated pure-pursuit controller.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PursuitParams {
     /// Maximum forward speed (m/s).
     pub max_speed: f64,

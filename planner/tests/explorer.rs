@@ -350,8 +350,8 @@ fn bad_input_names_the_field() {
         Explorer::new(setup(start), p.clone(), PolicyKind::Frontier.build(&p), 0)
     };
     let field = |e: planner::PlannerError| match e {
-        planner::PlannerError::Invalid { field, .. }
-        | planner::PlannerError::NotFinite { field } => field,
+        planner::PlannerError::InvalidParam { field, .. }
+        | planner::PlannerError::NonFinite { field } => field,
         other => format!("{other}"),
     };
     let mut ex = mk(params.clone()).unwrap();

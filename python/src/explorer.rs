@@ -28,8 +28,8 @@ use crate::world::world_arg;
 /// A fault of a cycle: bad input as `ValueError`, anything else as `RuntimeError`.
 fn step_err(e: PlannerError) -> PyErr {
     match &e {
-        PlannerError::NotFinite { .. }
-        | PlannerError::Invalid { .. }
+        PlannerError::NonFinite { .. }
+        | PlannerError::InvalidParam { .. }
         | PlannerError::UnknownLandmark(_)
         | PlannerError::NotPositiveDefinite(_)
         | PlannerError::Topo(TopoError::InvalidScan { .. }) => bad(e.to_string()),
@@ -40,7 +40,7 @@ fn step_err(e: PlannerError) -> PyErr {
 fn not_finite(field: &str, values: &[f64]) -> PyResult<()> {
     match values.iter().position(|v| !v.is_finite()) {
         None => Ok(()),
-        Some(i) => Err(step_err(PlannerError::NotFinite {
+        Some(i) => Err(step_err(PlannerError::NonFinite {
             field: format!("{field}[{i}]"),
         })),
     }
@@ -124,7 +124,7 @@ fn observations_arg(obj: Option<&Bound<'_, PyAny>>) -> PyResult<Vec<Observation>
         }
         let b = bearing[i];
         if !b.is_finite() {
-            return Err(step_err(PlannerError::NotFinite {
+            return Err(step_err(PlannerError::NonFinite {
                 field: format!("observations[{i}].bearing"),
             }));
         }

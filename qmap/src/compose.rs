@@ -32,7 +32,7 @@ pub const DEFAULT_BOX: [f64; 4] = [-2.0, 2.0, -2.0, 3.0];
 
 /// Parameters of [`CompositionTable::generate`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TableParams {
     /// Samples per `(i, j)` pair (before mirror pooling, which doubles them).
     pub samples: u32,

@@ -69,7 +69,7 @@ impl Dist {
         for (i, &v) in w.iter().enumerate() {
             if !v.is_finite() {
                 return Err(QmapError::NonFinite {
-                    what: format!("distribution weight {i}"),
+                    field: format!("distribution weight {i}"),
                 });
             }
             if v < 0.0 {

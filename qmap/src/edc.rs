@@ -165,7 +165,7 @@ pub fn classify_frame(x: f64, y: f64) -> State {
 pub fn try_classify_frame(x: f64, y: f64) -> Result<State, QmapError> {
     if !x.is_finite() || !y.is_finite() {
         return Err(QmapError::NonFinite {
-            what: "point in the AB frame".into(),
+            field: "point in the AB frame".into(),
         });
     }
     Ok(classify_frame(x, y))
@@ -190,7 +190,7 @@ impl Frame {
     pub fn new(a: [f64; 2], b: [f64; 2]) -> Result<Frame, QmapError> {
         if a.iter().chain(b.iter()).any(|v| !v.is_finite()) {
             return Err(QmapError::NonFinite {
-                what: "landmark A or B".into(),
+                field: "landmark A or B".into(),
             });
         }
         let dx = b[0] - a[0];
@@ -258,7 +258,7 @@ impl Frame {
 pub fn classify(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> Result<State, QmapError> {
     if !c[0].is_finite() || !c[1].is_finite() {
         return Err(QmapError::NonFinite {
-            what: "landmark C".into(),
+            field: "landmark C".into(),
         });
     }
     let f = Frame::new(a, b)?;

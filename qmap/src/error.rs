@@ -5,6 +5,7 @@ use thiserror::Error;
 /// Every fault `qmap` reports instead of panicking. Each variant names the offending
 /// input so that a command-line layer can print it as a single clear line.
 #[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
 pub enum QmapError {
     /// An EDC state number outside `1..=20`.
     #[error("EDC state number {0} is outside 1..=20")]
@@ -13,10 +14,10 @@ pub enum QmapError {
     #[error("EDC state index {0} is outside 0..=19")]
     InvalidStateIndex(usize),
     /// A number that must be finite is NaN or infinite.
-    #[error("{what} is not a finite number")]
+    #[error("{field} is not a finite number")]
     NonFinite {
         /// The field or quantity at fault.
-        what: String,
+        field: String,
     },
     /// Degenerate geometry: coincident landmarks, a camera on the baseline, parallel rays.
     #[error("degenerate geometry: {0}")]
@@ -43,10 +44,10 @@ pub enum QmapError {
     #[error("no probability mass: {0}")]
     ZeroMass(String),
     /// An estimator or algorithm parameter outside its valid range.
-    #[error("invalid parameter `{name}`: {reason}")]
+    #[error("invalid parameter {field}: {reason}")]
     InvalidParam {
         /// The parameter's field name.
-        name: String,
+        field: String,
         /// Why it is invalid.
         reason: String,
     },
@@ -91,9 +92,9 @@ pub enum QmapError {
 
 impl QmapError {
     /// Shorthand for [`QmapError::InvalidParam`].
-    pub fn param(name: impl Into<String>, reason: impl Into<String>) -> Self {
+    pub fn param(field: impl Into<String>, reason: impl Into<String>) -> Self {
         QmapError::InvalidParam {
-            name: name.into(),
+            field: field.into(),
             reason: reason.into(),
         }
     }

@@ -89,7 +89,7 @@ pub fn z_of(views: &[View]) -> Result<Z, QmapError> {
     }
     if let Some(k) = z.iter().position(|v| !v.is_finite()) {
         return Err(QmapError::NonFinite {
-            what: format!("measurement {k} of the gold posterior"),
+            field: format!("measurement {k} of the gold posterior"),
         });
     }
     Ok(z)
@@ -397,7 +397,7 @@ impl GoldParams {
     pub fn validate(&self) -> Result<(), QmapError> {
         let bad = |name: &str, reason: &str| {
             Err(QmapError::InvalidParam {
-                name: format!("gold.{name}"),
+                field: format!("gold.{name}"),
                 reason: reason.into(),
             })
         };
@@ -466,7 +466,7 @@ pub fn gold_posterior(
     ] {
         if !(v >= 0.0 && v.is_finite()) {
             return Err(QmapError::InvalidParam {
-                name: name.into(),
+                field: name.into(),
                 reason: format!("must be a finite number >= 0, got {v}"),
             });
         }

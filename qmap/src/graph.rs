@@ -55,7 +55,7 @@ pub type TripletId = [u32; 3];
 
 /// Options of a [`TripletGraph`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct GraphParams {
     /// Add every composition factor among present nodes automatically. Default true.
     pub auto_factors: bool,

@@ -889,7 +889,7 @@ pub fn decay(model: &Model, initial: &[Option<f64>], alpha: f64) -> Result<Decay
 
 /// Parameters of [`exact`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ExactParams {
     /// Largest dense intermediate factor that may be stored (a message over a separator),
     /// in entries. Bounds memory: default `2^25` (≈ 33 M entries, 256 MB of f64).
@@ -1363,7 +1363,7 @@ pub fn brute_force(model: &Model, max_assignments: u64) -> Result<Marginals, Qma
 
 /// Parameters of [`loopy_bp`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct BpParams {
     /// Damping λ: new message = (1−λ)·computed + λ·old. Default 0.5.
     pub damping: f64,

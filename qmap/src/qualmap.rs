@@ -77,7 +77,7 @@ pub struct Estimate {
 
 /// Parameters of the qualitative map.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct QualMapParams {
     /// Single-triplet chain method used live when `refine` is off (or refuses, with
     /// `chain_fallback`).

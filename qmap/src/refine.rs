@@ -50,7 +50,7 @@ use serde::{Deserialize, Serialize};
 
 /// Parameters of [`refine_triplet`].
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct RefineParams {
     /// Levenberg–Marquardt iterations at most.
     pub max_iterations: usize,
@@ -97,7 +97,7 @@ impl RefineParams {
     pub fn validate(&self) -> Result<(), QmapError> {
         let bad = |name: &str, reason: &str| {
             Err(QmapError::InvalidParam {
-                name: format!("refine.{name}"),
+                field: format!("refine.{name}"),
                 reason: reason.into(),
             })
         };
@@ -397,7 +397,7 @@ fn check_views(views: &[View], poses: usize, what: &str, headings: bool) -> Resu
     }
     if n > crate::estimate::MAX_VIEWS {
         return Err(QmapError::InvalidParam {
-            name: "views".into(),
+            field: "views".into(),
             reason: format!("at most {} views", crate::estimate::MAX_VIEWS),
         });
     }
@@ -409,7 +409,7 @@ fn check_views(views: &[View], poses: usize, what: &str, headings: bool) -> Resu
         };
         if ![v.a, v.b, v.c, h].iter().all(|x| x.is_finite()) {
             return Err(QmapError::NonFinite {
-                what: format!("view {i}"),
+                field: format!("view {i}"),
             });
         }
     }
@@ -460,14 +460,14 @@ pub fn refine_triplet(
     for (i, p) in rough_poses.iter().enumerate() {
         if !p.iter().all(|x| x.is_finite()) {
             return Err(QmapError::NonFinite {
-                what: format!("rough pose {i}"),
+                field: format!("rough pose {i}"),
             });
         }
     }
     let ok = |v: f64| v >= 0.0 && v.is_finite();
     if !ok(noise.azimuth) || !ok(noise.heading) {
         return Err(QmapError::InvalidParam {
-            name: "noise".into(),
+            field: "noise".into(),
             reason: "σφ and σψ must be finite numbers >= 0".into(),
         });
     }

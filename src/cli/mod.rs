@@ -98,9 +98,10 @@ pub fn read_file(path: &Path) -> Result<String, CliError> {
         .map_err(|e| CliError::bad(format!("cannot read {}: {e}", path.display())))
 }
 
-/// Parse JSON text into `T`, naming the source and serde's line/column on failure (exit 2).
+/// Parse JSON text into `T`, naming the source and the full path of the faulty field (or
+/// serde's line/column for malformed JSON) on failure (exit 2).
 pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str, source: &str) -> Result<T, CliError> {
-    serde_json::from_str(text).map_err(|e| CliError::bad(format!("{source}: {e}")))
+    eval::params::from_json_str(text).map_err(|e| CliError::bad(format!("{source}: {e}")))
 }
 
 /// Check that every number is finite, naming `field` if not (exit 2).

@@ -698,7 +698,7 @@ impl<'a> DiscChecker<'a> {
     /// A checker for a disc of `radius` (≥ 0; 0 is a point robot).
     ///
     /// # Errors
-    /// [`TopoError::InvalidParameter`] for a negative or non-finite radius.
+    /// [`TopoError::InvalidParam`] for a negative or non-finite radius.
     pub fn new(obstacles: &'a ObstacleSet, radius: f64) -> Result<Self, TopoError> {
         if !(radius.is_finite() && radius >= 0.0) {
             return Err(TopoError::param(

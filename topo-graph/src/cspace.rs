@@ -86,7 +86,7 @@ impl ClearanceGrid {
     /// `[xmin, ymin, xmax, ymax]`.
     ///
     /// # Errors
-    /// [`TopoError::InvalidParameter`] for a non-positive cell or cap, or a grid of more
+    /// [`TopoError::InvalidParam`] for a non-positive cell or cap, or a grid of more
     /// than 16 million cells; [`TopoError::InvalidBounds`] for empty or non-finite bounds.
     pub fn new(bounds: [f64; 4], cell: f64, cap: f64) -> Result<ClearanceGrid, TopoError> {
         if !(cell.is_finite() && cell > 0.0) {

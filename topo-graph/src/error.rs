@@ -4,6 +4,7 @@ use thiserror::Error;
 
 /// Everything that can go wrong in `topo-graph`. Each variant names the fault.
 #[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
 pub enum TopoError {
     /// A number that must be finite was NaN or infinite.
     #[error("{field} is not a finite number")]
@@ -37,10 +38,10 @@ pub enum TopoError {
         reason: String,
     },
     /// A parameter outside its admissible range.
-    #[error("invalid parameter {name}: {reason}")]
-    InvalidParameter {
+    #[error("invalid parameter {field}: {reason}")]
+    InvalidParam {
         /// The parameter's name.
-        name: String,
+        field: String,
         /// What is wrong with it.
         reason: String,
     },
@@ -90,10 +91,10 @@ impl TopoError {
         }
     }
 
-    /// Shorthand for [`TopoError::InvalidParameter`].
-    pub(crate) fn param(name: impl Into<String>, reason: impl Into<String>) -> Self {
-        TopoError::InvalidParameter {
-            name: name.into(),
+    /// Shorthand for [`TopoError::InvalidParam`].
+    pub(crate) fn param(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        TopoError::InvalidParam {
+            field: field.into(),
             reason: reason.into(),
         }
     }

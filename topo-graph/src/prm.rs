@@ -47,7 +47,7 @@ use crate::path::{Item, Path, polyline_length};
 
 /// How new roadmap nodes are connected to their neighbours.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "rule", rename_all = "snake_case")]
+#[serde(tag = "rule", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Connection {
     /// A fixed number of nearest neighbours.
     KNearest {
@@ -62,7 +62,7 @@ pub enum Connection {
 
 /// Parameters of the roadmap and of its queries.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PrmParams {
     /// Number of valid samples in the roadmap.
     pub samples: usize,
@@ -117,7 +117,7 @@ impl PrmParams {
     /// [`Connection::KNearest`]) in 1..=10 000. O(1).
     ///
     /// # Errors
-    /// [`TopoError::InvalidParameter`] naming the first field out of range.
+    /// [`TopoError::InvalidParam`] naming the first field out of range.
     pub fn validate(&self) -> Result<(), TopoError> {
         let counts = [
             ("samples", self.samples, 1, 1_000_000),
@@ -381,7 +381,7 @@ impl Prm {
     ///
     /// # Errors
     /// [`TopoError::InvalidBounds`]/[`TopoError::NonFinite`] for a bad region,
-    /// [`TopoError::InvalidParameter`] for bad parameters.
+    /// [`TopoError::InvalidParam`] for bad parameters.
     pub fn build<C: ValidityChecker + ?Sized>(
         checker: &C,
         min: Point,
@@ -1252,7 +1252,7 @@ mod tests {
     fn params_validate_names_the_field() {
         assert!(PrmParams::default().validate().is_ok());
         let name_of = |q: PrmParams| match q.validate() {
-            Err(TopoError::InvalidParameter { name, .. }) => name,
+            Err(TopoError::InvalidParam { field: name, .. }) => name,
             other => panic!("expected InvalidParameter, got {other:?}"),
         };
         let d = PrmParams::default;
@@ -1308,7 +1308,7 @@ mod tests {
         };
         assert!(matches!(
             Prm::build(&c, p(0.0, 0.0), p(10.0, 6.0), bad),
-            Err(TopoError::InvalidParameter { .. })
+            Err(TopoError::InvalidParam { .. })
         ));
     }
 }

@@ -25,7 +25,7 @@ use crate::error::TopoError;
 
 /// Parameters of [`match_scan`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct MatchParams {
     /// Largest distance of a return from the surface it is paired with (m).
     pub gate: f64,
@@ -74,7 +74,7 @@ impl MatchParams {
     /// iteration and one match).
     ///
     /// # Errors
-    /// [`TopoError::InvalidParameter`] naming the field.
+    /// [`TopoError::InvalidParam`] naming the field.
     pub fn validate(&self) -> Result<(), TopoError> {
         for (f, v) in [
             ("gate", self.gate),

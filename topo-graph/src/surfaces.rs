@@ -33,7 +33,7 @@ pub struct SurfaceEdge {
 
 /// Parameters of the surface extraction.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SurfaceParams {
     /// Largest distance between consecutive hit points of one surface (m).
     pub max_gap: f64,

@@ -45,7 +45,7 @@ use crate::error::TopoError;
 
 /// Parameters of segmentation, merging and frontier bookkeeping.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TfgParams {
     /// IEPF split threshold: largest distance of a point from its piece's chord (m).
     pub split_tolerance: f64,
@@ -384,7 +384,7 @@ impl Tfg {
     /// An empty TFG.
     ///
     /// # Errors
-    /// [`TopoError::InvalidParameter`] naming a bad parameter.
+    /// [`TopoError::InvalidParam`] naming a bad parameter.
     pub fn new(params: TfgParams) -> Result<Tfg, TopoError> {
         params.validate()?;
         Ok(Tfg {
@@ -889,7 +889,7 @@ impl Tfg {
     /// `[xmin, ymin, xmax, ymax]` (one variable per cell).
     ///
     /// # Errors
-    /// [`TopoError::InvalidParameter`] for a non-positive resolution or empty area.
+    /// [`TopoError::InvalidParam`] for a non-positive resolution or empty area.
     pub fn size_report(&self, resolution: f64, area: [f64; 4]) -> Result<SizeReport, TopoError> {
         if !(resolution.is_finite() && resolution > 0.0) {
             return Err(TopoError::param("resolution", "must be positive"));

@@ -30,7 +30,7 @@ use crate::path::{Item, Path};
 
 /// Parameters of the visibility graph.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct VisibilityParams {
     /// Largest angle (degrees) subtended by one side of a circumscribed arc polygon.
     pub arc_step_deg: f64,
@@ -129,7 +129,7 @@ impl VisibilityGraph {
     /// segments; the bounds are walls whose corners are never on a shortest path).
     ///
     /// # Errors
-    /// [`TopoError::InvalidParameter`] for a negative radius, a step outside (0°, 90°] or a
+    /// [`TopoError::InvalidParam`] for a negative radius, a step outside (0°, 90°] or a
     /// negative margin.
     pub fn build(
         obstacles: &ObstacleSet,

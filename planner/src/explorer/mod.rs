@@ -93,7 +93,7 @@ use crate::pursuit::{PurePursuit, PursuitParams, PursuitStatus};
 
 /// The robot's body and limits.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct RobotModel {
     /// Disc radius (m).
     pub radius: f64,
@@ -115,7 +115,7 @@ impl Default for RobotModel {
 
 /// The landmark camera as the core models it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SensorModel {
     /// Field of view (rad, 2π = omnidirectional).
     pub fov: f64,
@@ -164,7 +164,7 @@ impl Default for ExplorerSetup {
 
 /// Parameters of the core.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ExplorerParams {
     /// Budget of planning decisions; `None` derives it from the map's area
     /// ([`ExplorerParams::budget`]).
@@ -337,7 +337,7 @@ impl ExplorerParams {
     /// `nbv.<field>`, `prm.<field>`, `pursuit.<field>`).
     ///
     /// # Errors
-    /// [`PlannerError::Invalid`] / [`PlannerError::NotFinite`] naming the first bad field.
+    /// [`PlannerError::InvalidParam`] / [`PlannerError::NonFinite`] naming the first bad field.
     pub fn validate(&self) -> Result<(), PlannerError> {
         use crate::error::{check_count, check_range, within};
         if self.max_steps == Some(0) {
@@ -382,16 +382,18 @@ impl ExplorerParams {
         self.qualmap.validate()?;
         self.nbv.validate().map_err(|e| within("nbv", e))?;
         self.prm.validate().map_err(|e| match e {
-            topo_graph::TopoError::InvalidParameter { name, reason } => {
-                PlannerError::invalid(format!("prm.{name}"), reason)
-            }
+            topo_graph::TopoError::InvalidParam {
+                field: name,
+                reason,
+            } => PlannerError::invalid(format!("prm.{name}"), reason),
             other => PlannerError::from(other),
         })?;
         self.pursuit.validate().map_err(|e| within("pursuit", e))?;
         self.scan_match.validate().map_err(|e| match e {
-            topo_graph::TopoError::InvalidParameter { name, reason } => {
-                PlannerError::invalid(format!("scan_match.{name}"), reason)
-            }
+            topo_graph::TopoError::InvalidParam {
+                field: name,
+                reason,
+            } => PlannerError::invalid(format!("scan_match.{name}"), reason),
             other => PlannerError::from(other),
         })?;
         Ok(())
@@ -752,7 +754,7 @@ impl Explorer {
     /// random draw (roadmap, estimators, policy).
     ///
     /// # Errors
-    /// [`PlannerError::Invalid`] / [`PlannerError::NotFinite`] naming a bad parameter or
+    /// [`PlannerError::InvalidParam`] / [`PlannerError::NonFinite`] naming a bad parameter or
     /// setup field.
     pub fn new(
         setup: ExplorerSetup,
@@ -970,7 +972,7 @@ impl Explorer {
     /// `O(EKF update + scan + decision)`.
     ///
     /// # Errors
-    /// [`PlannerError::NotFinite`] / [`PlannerError::Invalid`] naming a bad input field;
+    /// [`PlannerError::NonFinite`] / [`PlannerError::InvalidParam`] naming a bad input field;
     /// faults of the layers below.
     pub fn step_observed(
         &mut self,
@@ -1124,7 +1126,7 @@ impl Explorer {
         }
         for (i, o) in input.observations.iter().enumerate() {
             if !o.bearing.is_finite() {
-                return Err(PlannerError::NotFinite {
+                return Err(PlannerError::NonFinite {
                     field: format!("observations[{i}].bearing"),
                 });
             }

@@ -15,7 +15,7 @@ use std::f64::consts::PI;
 
 /// Configuration of the single-triplet experiment ([`run_bench`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct BenchConfig {
     /// Number of random triplets.
     pub trials: usize,
@@ -303,13 +303,13 @@ pub fn run_bench_report(cfg: &BenchConfig) -> Result<BenchReport, QmapError> {
     cfg.gold.validate()?;
     if cfg.views == 0 || cfg.views > MAX_VIEWS {
         return Err(QmapError::InvalidParam {
-            name: "views".into(),
+            field: "views".into(),
             reason: format!("must be in 1..={MAX_VIEWS}"),
         });
     }
     if cfg.gold_trials > 0 && (cfg.views != 3 || cfg.gold_trials > cfg.trials) {
         return Err(QmapError::InvalidParam {
-            name: "gold_trials".into(),
+            field: "gold_trials".into(),
             reason: "the exact posterior needs 3 views and at most `trials` trials".into(),
         });
     }

@@ -211,11 +211,11 @@ impl Noise {
             ("heading noise", self.heading),
         ] {
             if !v.is_finite() {
-                return Err(QmapError::NonFinite { what: name.into() });
+                return Err(QmapError::NonFinite { field: name.into() });
             }
             if v < 0.0 {
                 return Err(QmapError::InvalidParam {
-                    name: name.into(),
+                    field: name.into(),
                     reason: format!("must be >= 0, got {v}"),
                 });
             }
@@ -258,7 +258,7 @@ impl std::str::FromStr for Method {
             "fast" => Ok(Method::Fast),
             "baseline" => Ok(Method::Baseline),
             _ => Err(QmapError::InvalidParam {
-                name: "method".into(),
+                field: "method".into(),
                 reason: format!("`{s}` is not one of full, fast, baseline"),
             }),
         }
@@ -454,7 +454,7 @@ impl Core {
         for (name, x) in [("a", v.a), ("b", v.b), ("c", v.c)] {
             if !x.is_finite() {
                 return Err(QmapError::NonFinite {
-                    what: format!("view {idx} azimuth {name}"),
+                    field: format!("view {idx} azimuth {name}"),
                 });
             }
         }
@@ -462,7 +462,7 @@ impl Core {
             && !h.is_finite()
         {
             return Err(QmapError::NonFinite {
-                what: format!("view {idx} heading"),
+                field: format!("view {idx} heading"),
             });
         }
         if idx >= MAX_VIEWS {
@@ -601,7 +601,7 @@ impl TripletEstimator {
         }
         if !heading.is_finite() {
             return Err(QmapError::NonFinite {
-                what: format!("view {} heading", n - 1),
+                field: format!("view {} heading", n - 1),
             });
         }
         self.views[n - 1].heading = Some(heading);
@@ -625,7 +625,7 @@ impl TripletEstimator {
         for (name, x) in [("a", v.a), ("b", v.b), ("c", v.c)] {
             if !x.is_finite() {
                 return Err(QmapError::NonFinite {
-                    what: format!("view {idx} azimuth {name}"),
+                    field: format!("view {idx} azimuth {name}"),
                 });
             }
         }
@@ -633,7 +633,7 @@ impl TripletEstimator {
             && !h.is_finite()
         {
             return Err(QmapError::NonFinite {
-                what: format!("view {idx} heading"),
+                field: format!("view {idx} heading"),
             });
         }
         if idx >= MAX_VIEWS {
@@ -803,7 +803,7 @@ pub fn simulate_views<R: Rng + ?Sized>(
     let frame = Frame::new(a, b)?;
     if !c[0].is_finite() || !c[1].is_finite() {
         return Err(QmapError::NonFinite {
-            what: "landmark C".into(),
+            field: "landmark C".into(),
         });
     }
     let tol = 1e-12 * frame.baseline();
@@ -820,7 +820,7 @@ pub fn simulate_views<R: Rng + ?Sized>(
     for (i, p) in poses.iter().enumerate() {
         if p.iter().any(|v| !v.is_finite()) {
             return Err(QmapError::NonFinite {
-                what: format!("camera pose {i}"),
+                field: format!("camera pose {i}"),
             });
         }
         let q = [p[0], p[1]];

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 /// Parameters of the α-quadrature chain shared by the full and fast methods.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ChainParams {
     /// Number of cells on the first locus (α axis).
     pub first_samples: usize,
@@ -40,7 +40,7 @@ impl Default for ChainParams {
 
 /// Parameters of [`Method::Full`](super::Method::Full).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct FullParams {
     /// Joint noise draws (each perturbs every A/B azimuth and heading).
     pub draws: usize,
@@ -121,7 +121,7 @@ pub enum FullSampler {
 /// worse calibrated than the chain; the Bayes posterior of the bench itself has median
 /// DMSE 0.40 (the gold check in `qmap/tests/gold.rs`).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SeedTreeParams {
     /// Camera poses drawn on every view's locus.
     pub samples_per_view: usize,
@@ -169,7 +169,7 @@ impl Default for FullParams {
 
 /// Parameters of [`Method::Fast`](super::Method::Fast).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct FastParams {
     /// Residual tolerance width of the chain = `sigma_scale`·√(σφ² + σψ²) (floored by
     /// `min_sigma_deg`).
@@ -242,7 +242,7 @@ impl FastParams {
 
 /// Parameters of [`Method::Baseline`](super::Method::Baseline).
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct BaselineParams {
     /// Monte-Carlo samples per view.
     pub samples: usize,
@@ -262,7 +262,7 @@ impl Default for BaselineParams {
 
 /// All estimator parameters. `Default` gives the tuned values.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, Default)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct EstimatorParams {
     /// [`Method::Full`](super::Method::Full).
     pub full: FullParams,
@@ -276,7 +276,7 @@ pub struct EstimatorParams {
 
 /// Geometry settings shared by all methods.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct GeometryParams {
     /// Floor on every noise width used in likelihoods and perturbations (degrees), so
     /// noiseless input still has a finite tolerance.
@@ -317,7 +317,7 @@ impl EstimatorParams {
     pub fn validate(&self) -> Result<(), QmapError> {
         let bad = |name: &str, reason: &str| {
             Err(QmapError::InvalidParam {
-                name: name.into(),
+                field: name.into(),
                 reason: reason.into(),
             })
         };

@@ -170,12 +170,12 @@ pub fn refine_triplet_posed(
         }
         if !rg.iter().flatten().all(|v| v.is_finite() && *v >= 0.0) {
             return Err(QmapError::NonFinite {
-                what: "ranges (finite, non-negative)".into(),
+                field: "ranges (finite, non-negative)".into(),
             });
         }
         if !(range_sigma > 0.0 && range_sigma.is_finite()) {
             return Err(QmapError::InvalidParam {
-                name: "range_sigma".into(),
+                field: "range_sigma".into(),
                 reason: "must be a finite number > 0".into(),
             });
         }
@@ -189,23 +189,23 @@ pub fn refine_triplet_posed(
             .all(|x| x.is_finite())
         {
             return Err(QmapError::NonFinite {
-                what: format!("pose prior {i}"),
+                field: format!("pose prior {i}"),
             });
         }
         let c = Matrix3::from_fn(|r, k| 0.5 * (p.cov[r][k] + p.cov[k][r]));
         let l = c.cholesky().ok_or_else(|| QmapError::InvalidParam {
-            name: format!("pose prior {i}"),
+            field: format!("pose prior {i}"),
             reason: "covariance is not positive definite".into(),
         })?;
         let linv = l.l().try_inverse().ok_or_else(|| QmapError::InvalidParam {
-            name: format!("pose prior {i}"),
+            field: format!("pose prior {i}"),
             reason: "covariance is singular".into(),
         })?;
         whiten.push(linv);
     }
     if !(noise.azimuth >= 0.0 && noise.azimuth.is_finite()) {
         return Err(QmapError::InvalidParam {
-            name: "noise".into(),
+            field: "noise".into(),
             reason: "σφ must be a finite number >= 0".into(),
         });
     }
