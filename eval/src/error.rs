@@ -42,6 +42,12 @@ pub enum EvalError {
         /// What is wrong with it.
         reason: String,
     },
+    /// A number that must be finite is NaN or infinite.
+    #[error("{field} is not a finite number")]
+    NonFinite {
+        /// The field at fault.
+        field: String,
+    },
     /// A failure inside another qexplore crate, with its message.
     #[error("{0}")]
     Upstream(String),

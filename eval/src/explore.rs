@@ -67,12 +67,13 @@ impl<'de> Deserialize<'de> for ExploreParams {
 /// A planner-side parameter error as an [`EvalError`] naming the field.
 pub fn param_error(e: PlannerError) -> EvalError {
     match e {
-        PlannerError::InvalidParam { field, reason } => EvalError::param(field, reason),
-        PlannerError::NonFinite { field } => EvalError::param(field, "must be a finite number"),
-        PlannerError::Qmap(QmapError::InvalidParam {
-            field: name,
-            reason,
-        }) => EvalError::param(name, reason),
+        PlannerError::InvalidParam { field, reason }
+        | PlannerError::Qmap(QmapError::InvalidParam { field, reason }) => {
+            EvalError::InvalidParam { field, reason }
+        }
+        PlannerError::NonFinite { field } | PlannerError::Qmap(QmapError::NonFinite { field }) => {
+            EvalError::NonFinite { field }
+        }
         other => EvalError::from(other),
     }
 }
@@ -84,6 +85,12 @@ impl ExploreParams {
     /// [`EvalError::InvalidParam`] naming the first bad field.
     pub fn validate(&self) -> Result<(), EvalError> {
         self.core.validate().map_err(param_error)?;
+        if self.core.belief.odometry != planner::belief::OdometryNoise::default() {
+            return Err(EvalError::param(
+                "belief.odometry",
+                "is not read in a simulated run (the filter's odometry model is the simulator's, `sim.odom`); leave it out of the parameters",
+            ));
+        }
         self.sim.validate()
     }
 }

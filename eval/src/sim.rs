@@ -106,14 +106,14 @@ impl Default for SimParams {
 }
 
 impl SimParams {
-    /// Check ranges: `dt` positive and finite, at least 4 beams, non-negative finite
-    /// noise variances.
+    /// Check ranges: `dt` in (0, 1] s, 4 to 100 000 beams, noise variances finite and in
+    /// [0, 100].
     pub fn validate(&self) -> Result<(), EvalError> {
-        if !(self.dt.is_finite() && self.dt > 0.0) {
-            return Err(EvalError::param("sim.dt", "must be positive and finite"));
+        if !(self.dt.is_finite() && self.dt > 0.0 && self.dt <= 1.0) {
+            return Err(EvalError::param("sim.dt", "must be in (0, 1] s"));
         }
-        if self.scan_beams < 4 {
-            return Err(EvalError::param("sim.scan_beams", "must be at least 4"));
+        if !(4..=100_000).contains(&self.scan_beams) {
+            return Err(EvalError::param("sim.scan_beams", "must be in 4..=100000"));
         }
         let o = self.odom;
         for (f, v) in [
@@ -122,8 +122,8 @@ impl SimParams {
             ("sim.odom.rot_per_rad", o.rot_per_rad),
             ("sim.odom.rot_per_m", o.rot_per_m),
         ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(EvalError::param(f, "must be finite and non-negative"));
+            if !(v.is_finite() && (0.0..=100.0).contains(&v)) {
+                return Err(EvalError::param(f, "must be finite and in [0, 100]"));
             }
         }
         Ok(())

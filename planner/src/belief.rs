@@ -122,6 +122,73 @@ impl Default for BeliefParams {
     }
 }
 
+impl OdometryNoise {
+    /// Check every variance: finite and in [0, 100]. O(1).
+    ///
+    /// # Errors
+    /// [`PlannerError::InvalidParam`] / [`PlannerError::NonFinite`] naming the field.
+    pub fn validate(&self) -> Result<(), PlannerError> {
+        for (f, v) in [
+            ("trans_per_m", self.trans_per_m),
+            ("trans_per_rad", self.trans_per_rad),
+            ("rot_per_rad", self.rot_per_rad),
+            ("rot_per_m", self.rot_per_m),
+        ] {
+            crate::error::check_range(f, v, 0.0, 100.0)?;
+        }
+        Ok(())
+    }
+}
+
+impl SensorNoise {
+    /// Check every field: `bearing_sigma` in (0, π] rad, `range_sigma` in (0, 100] m,
+    /// `max_range` in (0, 10 000] m, `fov` in (0, 2π] rad. O(1).
+    ///
+    /// # Errors
+    /// [`PlannerError::InvalidParam`] / [`PlannerError::NonFinite`] naming the field.
+    pub fn validate(&self) -> Result<(), PlannerError> {
+        use crate::error::check_range;
+        check_range(
+            "bearing_sigma",
+            self.bearing_sigma,
+            1e-9,
+            std::f64::consts::PI,
+        )?;
+        check_range("range_sigma", self.range_sigma, 1e-9, 100.0)?;
+        check_range("max_range", self.max_range, 1e-9, 1e4)?;
+        check_range("fov", self.fov, 1e-9, std::f64::consts::TAU)
+    }
+}
+
+impl BeliefParams {
+    /// Check every field, the nested ones included (named `odometry.<field>`,
+    /// `sensor.<field>`): `gate` in [0, 10⁶] (0 disables gating), `min_parallax` in
+    /// [0, π/2] rad, `delayed_init_inflation` in [1, 10⁶]. O(1).
+    ///
+    /// # Errors
+    /// [`PlannerError::InvalidParam`] / [`PlannerError::NonFinite`] naming the field.
+    pub fn validate(&self) -> Result<(), PlannerError> {
+        use crate::error::{check_range, within};
+        self.odometry
+            .validate()
+            .map_err(|e| within("odometry", e))?;
+        self.sensor.validate().map_err(|e| within("sensor", e))?;
+        check_range("gate", self.gate, 0.0, 1e6)?;
+        check_range(
+            "min_parallax",
+            self.min_parallax,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+        )?;
+        check_range(
+            "delayed_init_inflation",
+            self.delayed_init_inflation,
+            1.0,
+            1e6,
+        )
+    }
+}
+
 /// One odometry reading: chord length and rotation of the motion since the last reading.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Odometry {

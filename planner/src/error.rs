@@ -122,3 +122,27 @@ pub(crate) fn within(prefix: &str, e: PlannerError) -> PlannerError {
         other => other,
     }
 }
+
+/// A parameter error of a nested `topo_graph` struct as a planner error naming the field
+/// `prefix.field`; other faults are kept as their source ([`PlannerError::Topo`]).
+pub(crate) fn topo_within(prefix: &str, e: topo_graph::TopoError) -> PlannerError {
+    match e.within(prefix) {
+        topo_graph::TopoError::InvalidParam { field, reason } => {
+            PlannerError::InvalidParam { field, reason }
+        }
+        topo_graph::TopoError::NonFinite { field } => PlannerError::NonFinite { field },
+        other => PlannerError::Topo(other),
+    }
+}
+
+/// A parameter error of a nested `qmap` struct as a planner error naming the field
+/// `prefix.field`; other faults are kept as their source ([`PlannerError::Qmap`]).
+pub(crate) fn qmap_within(prefix: &str, e: qmap::error::QmapError) -> PlannerError {
+    match e.within(prefix) {
+        qmap::error::QmapError::InvalidParam { field, reason } => {
+            PlannerError::InvalidParam { field, reason }
+        }
+        qmap::error::QmapError::NonFinite { field } => PlannerError::NonFinite { field },
+        other => PlannerError::Qmap(other),
+    }
+}

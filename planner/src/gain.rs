@@ -261,13 +261,9 @@ impl GainParams {
         check_range("heading_sigma", self.heading_sigma, 0.0, PI)?;
         check_range("min_view_gain", self.min_view_gain, 0.0, 1.0)?;
         check_range("saturation", self.saturation, 0.0, 1.0)?;
-        self.estimator.validate().map_err(|e| match e {
-            qmap::error::QmapError::InvalidParam {
-                field: name,
-                reason,
-            } => PlannerError::invalid(format!("estimator.{name}"), reason),
-            other => PlannerError::invalid("estimator", other.to_string()),
-        })
+        self.estimator
+            .validate()
+            .map_err(|e| crate::error::qmap_within("estimator", e))
     }
 }
 

@@ -129,13 +129,9 @@ impl NbvParams {
         check_count("collision_top", self.collision_top, 1, 100_000)?;
         check_range("path_step", self.path_step, 0.01, f64::INFINITY)?;
         check_count("report_top", self.report_top, 1, usize::MAX)?;
-        self.prm.validate().map_err(|e| match e {
-            topo_graph::TopoError::InvalidParam {
-                field: name,
-                reason,
-            } => PlannerError::invalid(format!("prm.{name}"), reason),
-            other => PlannerError::invalid("prm", other.to_string()),
-        })?;
+        self.prm
+            .validate()
+            .map_err(|e| crate::error::topo_within("prm", e))?;
         check_range(
             "min_reachable_fraction",
             self.min_reachable_fraction,

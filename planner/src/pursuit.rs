@@ -114,42 +114,38 @@ impl Default for PursuitParams {
 }
 
 impl PursuitParams {
-    /// Check every field for finiteness and sign.
+    /// Check every field: finite, speeds and rates in (0, 100] (`min_speed`,
+    /// `min_approach_speed` in [0, 100]), `max_accel` in (0, 1000], `lookahead_time` in
+    /// [0, 100] s, distances in (0, 1000] m (`regulated_radius`, `proximity_distance`,
+    /// `slowdown_distance` may be 0), `rotate_enter` in [0, π], `rotate_gain` in
+    /// (0, 1000]; `max_lookahead` ≥ `min_lookahead`, `goal_release` ≥ `goal_tolerance`,
+    /// `rotate_exit` ≤ `rotate_enter`. O(1).
+    ///
+    /// # Errors
+    /// [`PlannerError::InvalidParam`] / [`PlannerError::NonFinite`] naming the field.
     pub fn validate(&self) -> Result<(), PlannerError> {
-        check_finite(
-            "pursuit params",
-            &[
-                self.max_speed,
-                self.max_yaw_rate,
-                self.max_accel,
-                self.lookahead_time,
-                self.min_lookahead,
-                self.max_lookahead,
-                self.regulated_radius,
-                self.proximity_distance,
-                self.min_speed,
-                self.slowdown_distance,
-                self.min_approach_speed,
-                self.goal_tolerance,
-                self.goal_release,
-                self.rotate_enter,
-                self.rotate_exit,
-                self.rotate_gain,
-                self.projection_window,
-            ],
-        )?;
-        let pos = [
-            ("max_speed", self.max_speed),
-            ("max_yaw_rate", self.max_yaw_rate),
-            ("max_accel", self.max_accel),
-            ("min_lookahead", self.min_lookahead),
-            ("goal_tolerance", self.goal_tolerance),
-            ("projection_window", self.projection_window),
-        ];
-        for (n, v) in pos {
-            if v <= 0.0 {
-                return Err(PlannerError::invalid(n, "must be > 0"));
-            }
+        use crate::error::check_range;
+        const POS: f64 = 1e-9;
+        for (f, v, lo, hi) in [
+            ("max_speed", self.max_speed, POS, 100.0),
+            ("max_yaw_rate", self.max_yaw_rate, POS, 100.0),
+            ("max_accel", self.max_accel, POS, 1000.0),
+            ("lookahead_time", self.lookahead_time, 0.0, 100.0),
+            ("min_lookahead", self.min_lookahead, POS, 1000.0),
+            ("max_lookahead", self.max_lookahead, POS, 1000.0),
+            ("regulated_radius", self.regulated_radius, 0.0, 1000.0),
+            ("proximity_distance", self.proximity_distance, 0.0, 1000.0),
+            ("min_speed", self.min_speed, 0.0, 100.0),
+            ("slowdown_distance", self.slowdown_distance, 0.0, 1000.0),
+            ("min_approach_speed", self.min_approach_speed, 0.0, 100.0),
+            ("goal_tolerance", self.goal_tolerance, POS, 1000.0),
+            ("goal_release", self.goal_release, POS, 1000.0),
+            ("rotate_enter", self.rotate_enter, 0.0, std::f64::consts::PI),
+            ("rotate_exit", self.rotate_exit, 0.0, std::f64::consts::PI),
+            ("rotate_gain", self.rotate_gain, POS, 1000.0),
+            ("projection_window", self.projection_window, POS, 1000.0),
+        ] {
+            check_range(f, v, lo, hi)?;
         }
         if self.max_lookahead < self.min_lookahead {
             return Err(PlannerError::invalid(

@@ -99,3 +99,24 @@ impl QmapError {
         }
     }
 }
+
+impl QmapError {
+    /// The same error with its field named relative to an outer struct: `prefix.field`
+    /// for [`QmapError::InvalidParam`] and [`QmapError::NonFinite`] (an empty `prefix`
+    /// changes nothing); other errors pass unchanged.
+    pub fn within(self, prefix: &str) -> Self {
+        if prefix.is_empty() {
+            return self;
+        }
+        match self {
+            QmapError::InvalidParam { field, reason } => QmapError::InvalidParam {
+                field: format!("{prefix}.{field}"),
+                reason,
+            },
+            QmapError::NonFinite { field } => QmapError::NonFinite {
+                field: format!("{prefix}.{field}"),
+            },
+            other => other,
+        }
+    }
+}

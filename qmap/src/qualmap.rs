@@ -185,12 +185,22 @@ impl QualMapParams {
         }
         let mut est_params = EstimatorParams::default();
         est_params.fast.sigma_scale = self.fast_sigma_scale;
-        est_params
-            .validate()
-            .map_err(|e| QmapError::param("qualmap.fast_sigma_scale", e.to_string()))?;
-        self.refine_params
-            .validate()
-            .map_err(|e| QmapError::param("qualmap.refine_params", e.to_string()))?;
+        est_params.validate().map_err(|e| match e {
+            QmapError::InvalidParam { reason, .. } => {
+                QmapError::param("qualmap.fast_sigma_scale", reason)
+            }
+            other => other,
+        })?;
+        self.refine_params.validate().map_err(|e| match e {
+            QmapError::InvalidParam { field, reason } => QmapError::param(
+                format!(
+                    "qualmap.refine_params.{}",
+                    field.strip_prefix("refine.").unwrap_or(&field)
+                ),
+                reason,
+            ),
+            other => other,
+        })?;
         Ok(est_params)
     }
 }

@@ -58,6 +58,10 @@ pub struct Args {
     /// Output directory of the table and the plot.
     #[arg(long, default_value = "qexplore-out/bench")]
     pub out: PathBuf,
+    /// Print the full parameters as JSON (the defaults, with `--params` applied when
+    /// given) and exit: the file to copy and edit for `--params`.
+    #[arg(long)]
+    pub print_params: bool,
 }
 
 #[derive(Serialize)]
@@ -176,6 +180,9 @@ fn group_of(world: &str) -> String {
 
 /// Run the subcommand.
 pub fn run(args: Args) -> CliResult {
+    if args.print_params {
+        return super::explore::print_params(args.params.as_deref());
+    }
     let mut worlds: Vec<World> = match &args.worlds {
         None if args.generated.is_some() || args.world.world.is_some() => Vec::new(),
         None => World::builtin_names()

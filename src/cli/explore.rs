@@ -43,6 +43,10 @@ pub struct Args {
     /// Known obstacle map: `surfaces` (scan segments) or `tfg` (topological feature graph).
     #[arg(long, default_value = "surfaces")]
     pub map: String,
+    /// Print the full parameters as JSON (the defaults, with `--params` applied when
+    /// given) and exit: the file to copy and edit for `--params`.
+    #[arg(long)]
+    pub print_params: bool,
 }
 
 /// Load a world given on the command line (exit 2 with the fault named).
@@ -65,6 +69,15 @@ pub fn load_params(path: Option<&Path>) -> Result<ExploreParams, CliError> {
         .validate()
         .map_err(|e| CliError::bad(format!("--params {}: {e}", p.display())))?;
     Ok(params)
+}
+
+/// `--print-params`: the full parameters (defaults, or `--params FILE` validated and
+/// applied) as pretty JSON on stdout.
+pub fn print_params(path: Option<&Path>) -> CliResult {
+    let params = load_params(path)?;
+    let text = serde_json::to_string_pretty(&params).map_err(|e| CliError::Internal(e.into()))?;
+    println!("{text}");
+    Ok(())
 }
 
 /// Parse a policy name (exit 2 when unknown).
@@ -211,6 +224,9 @@ pub fn robot_raster(map: &RobotMap) -> Result<OccupancyRaster, CliError> {
 
 /// Run the subcommand.
 pub fn run(args: Args) -> CliResult {
+    if args.print_params {
+        return print_params(args.params.as_deref());
+    }
     let world = args.world.load()?;
     let policy = parse_policy(&args.policy)?;
     let mut params = load_params(args.params.as_deref())?;

@@ -99,3 +99,35 @@ impl TopoError {
         }
     }
 }
+
+impl TopoError {
+    /// The same error with its field named relative to an outer struct: `prefix.field`
+    /// for [`TopoError::InvalidParam`] and [`TopoError::NonFinite`] (a nested parameter
+    /// struct names its fields relative to itself); other errors pass unchanged.
+    pub fn within(self, prefix: &str) -> Self {
+        match self {
+            TopoError::InvalidParam { field, reason } => TopoError::InvalidParam {
+                field: format!("{prefix}.{field}"),
+                reason,
+            },
+            TopoError::NonFinite { field } => TopoError::NonFinite {
+                field: format!("{prefix}.{field}"),
+            },
+            other => other,
+        }
+    }
+}
+
+/// Check that `v` is finite and in `[lo, hi]`, naming `field`.
+pub(crate) fn check_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), TopoError> {
+    if !v.is_finite() {
+        return Err(TopoError::non_finite(field));
+    }
+    if v < lo || v > hi {
+        return Err(TopoError::param(
+            field,
+            format!("{v} is not in [{lo}, {hi}]"),
+        ));
+    }
+    Ok(())
+}

@@ -65,6 +65,38 @@ impl Default for SurfaceParams {
     }
 }
 
+impl SurfaceParams {
+    /// Check every field's range: `max_gap` in (0, 100] m (at least 1 mm); `tolerance`
+    /// in [0.001, 10] m (a smaller Douglas–Peucker tolerance keeps every hit point as
+    /// its own segment and the map grows without bound); `merge_distance`,
+    /// `carve_margin` in [0, 100] m; `max_range` in [0.01, 10 000] m; `carve_min_angle`
+    /// in [0, π/2]; `carve_misses` ≤ 1000. O(1).
+    ///
+    /// # Errors
+    /// [`TopoError::InvalidParam`] / [`TopoError::NonFinite`] naming the first bad field.
+    pub fn validate(&self) -> Result<(), TopoError> {
+        use crate::error::check_range;
+        check_range("max_gap", self.max_gap, 1e-3, 100.0)?;
+        check_range("tolerance", self.tolerance, 1e-3, 10.0)?;
+        check_range("merge_distance", self.merge_distance, 0.0, 100.0)?;
+        check_range("max_range", self.max_range, 0.01, 1e4)?;
+        check_range("carve_margin", self.carve_margin, 0.0, 100.0)?;
+        check_range(
+            "carve_min_angle",
+            self.carve_min_angle,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+        )?;
+        if self.carve_misses > 1000 {
+            return Err(TopoError::param(
+                "carve_misses",
+                format!("{} is not in 0..=1000", self.carve_misses),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// The known obstacle surfaces (see the module documentation).
 #[derive(Debug, Clone)]
 pub struct SurfaceMap {

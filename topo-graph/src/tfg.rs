@@ -96,7 +96,13 @@ impl Default for TfgParams {
 }
 
 impl TfgParams {
-    fn validate(&self) -> Result<(), TopoError> {
+    /// Check every field: the tolerances, `jump_abs`, `merge_angle_deg` and
+    /// `frontier_spacing` finite and > 0; the margins, gaps and lengths finite and ≥ 0;
+    /// `min_points` ≥ 2. O(1).
+    ///
+    /// # Errors
+    /// [`TopoError::InvalidParam`] naming the first bad field.
+    pub fn validate(&self) -> Result<(), TopoError> {
         let pos = [
             ("split_tolerance", self.split_tolerance),
             ("jump_abs", self.jump_abs),

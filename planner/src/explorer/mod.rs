@@ -340,11 +340,11 @@ impl ExplorerParams {
     /// [`PlannerError::InvalidParam`] / [`PlannerError::NonFinite`] naming the first bad field.
     pub fn validate(&self) -> Result<(), PlannerError> {
         use crate::error::{check_count, check_range, within};
-        if self.max_steps == Some(0) {
-            return Err(PlannerError::invalid("max_steps", "must be at least 1"));
+        if let Some(n) = self.max_steps {
+            check_count("max_steps", n, 1, 1_000_000)?;
         }
-        if self.max_ticks == Some(0) {
-            return Err(PlannerError::invalid("max_ticks", "must be at least 1"));
+        if let Some(n) = self.max_ticks {
+            check_count("max_ticks", n, 1, 1_000_000_000)?;
         }
         check_count("scan_every", self.scan_every, 1, 10_000)?;
         check_count("escape_ticks", self.escape_ticks, 0, 10_000)?;
@@ -358,14 +358,15 @@ impl ExplorerParams {
             ("replan_period", self.replan_period),
             ("stuck_time", self.stuck_time),
             ("progress_timeout", self.progress_timeout),
-            ("escape_distance", self.escape_distance),
-            ("escape_speed", self.escape_speed),
             ("goal_tolerance", self.goal_tolerance),
         ] {
             check_range(f, v, 1e-9, f64::INFINITY)?;
         }
+        check_range("escape_distance", self.escape_distance, 1e-9, 100.0)?;
+        check_range("escape_speed", self.escape_speed, 1e-9, 100.0)?;
         check_range("coverage_cell", self.coverage_cell, 0.01, 10.0)?;
         check_range("reach_cell", self.reach_cell, 0.02, 1.0)?;
+        // Lengths are bounded (100 m) as well: grid and search loops scale with them.
         for (f, v) in [
             ("inflation", self.inflation),
             ("safety_margin", self.safety_margin),
@@ -375,27 +376,72 @@ impl ExplorerParams {
             ("failed_goal_radius", self.failed_goal_radius),
             ("frontier_search", self.frontier_search),
             ("reach_margin", self.reach_margin),
-            ("nbv_min_gain", self.nbv_min_gain),
         ] {
-            check_range(f, v, 0.0, f64::INFINITY)?;
+            check_range(f, v, 0.0, 100.0)?;
         }
+        check_range("nbv_min_gain", self.nbv_min_gain, 0.0, f64::INFINITY)?;
         self.qualmap.validate()?;
         self.nbv.validate().map_err(|e| within("nbv", e))?;
-        self.prm.validate().map_err(|e| match e {
-            topo_graph::TopoError::InvalidParam {
-                field: name,
-                reason,
-            } => PlannerError::invalid(format!("prm.{name}"), reason),
-            other => PlannerError::from(other),
-        })?;
+        self.prm
+            .validate()
+            .map_err(|e| crate::error::topo_within("prm", e))?;
         self.pursuit.validate().map_err(|e| within("pursuit", e))?;
-        self.scan_match.validate().map_err(|e| match e {
-            topo_graph::TopoError::InvalidParam {
-                field: name,
-                reason,
-            } => PlannerError::invalid(format!("scan_match.{name}"), reason),
-            other => PlannerError::from(other),
-        })?;
+        self.scan_match
+            .validate()
+            .map_err(|e| crate::error::topo_within("scan_match", e))?;
+        self.surfaces
+            .validate()
+            .map_err(|e| crate::error::topo_within("surfaces", e))?;
+        self.belief.validate().map_err(|e| within("belief", e))?;
+        // Fields of the nested structs that the core sets itself: a value given for them
+        // would be silently replaced, so only their defaults are accepted.
+        let nbv = NbvParams::default();
+        let pursuit = PursuitParams::default();
+        let derived: [(&str, bool, &str); 7] = [
+            (
+                "nbv.prm",
+                self.nbv.prm == nbv.prm,
+                "the core's roadmap is `prm`",
+            ),
+            (
+                "nbv.robot_radius",
+                self.nbv.robot_radius == nbv.robot_radius,
+                "the core uses the robot's radius",
+            ),
+            (
+                "nbv.report_top",
+                self.nbv.report_top == nbv.report_top,
+                "the core scores every candidate",
+            ),
+            (
+                "prm.seed",
+                self.prm.seed == PrmParams::default().seed,
+                "the core seeds the roadmap with the run's seed",
+            ),
+            (
+                "pursuit.max_speed",
+                self.pursuit.max_speed == pursuit.max_speed,
+                "the core takes it from the robot model",
+            ),
+            (
+                "pursuit.max_yaw_rate",
+                self.pursuit.max_yaw_rate == pursuit.max_yaw_rate,
+                "the core takes it from the robot model",
+            ),
+            (
+                "belief.sensor",
+                self.belief.sensor == crate::belief::SensorNoise::default(),
+                "the core takes it from the sensor model",
+            ),
+        ];
+        for (field, default, why) in derived {
+            if !default {
+                return Err(PlannerError::invalid(
+                    field,
+                    format!("is not read ({why}); leave it out of the parameters"),
+                ));
+            }
+        }
         Ok(())
     }
 }
