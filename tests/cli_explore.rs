@@ -1,7 +1,7 @@
 //! `qexplore explore` and `qexplore bench explore`: bad input exits 2 without partial
 //! files; a short run writes a valid run.json, map.svg and map.png.
 
-use crate::common::{json, run};
+use crate::common::{json, run, run_ok};
 
 fn files_in(dir: &std::path::Path) -> Vec<String> {
     match std::fs::read_dir(dir) {
@@ -342,4 +342,76 @@ fn bench_explore_small_run_writes_table_and_plot() {
             "bench_explore.svg"
         ]
     );
+}
+
+/// The parameter files a new user mistyped (issue 16's table), an unknown field at each
+/// depth and fields the core sets itself: each exits 2 naming the field, and no output
+/// directory is created (so no partial output exists). Each returns before any work.
+#[test]
+fn mistyped_params_exit_2_naming_the_field_and_write_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("out");
+    let o = out.to_str().unwrap();
+    let cases = [
+        (r#"{"nonsense_field": 1}"#, "nonsense_field"),
+        (r#"{"surfaces": {"tolerance": -1}}"#, "surfaces.tolerance"),
+        (
+            r#"{"pursuit": {"min_lookahead": -1}}"#,
+            "pursuit.min_lookahead",
+        ),
+        (r#"{"prm": {"samples": 0}}"#, "prm.samples"),
+        (
+            r#"{"pursuit": {"lookahead_time": -1}}"#,
+            "pursuit.lookahead_time",
+        ),
+        (r#"{"qualmap": {"typo_field": 1}}"#, "qualmap.typo_field"),
+        (
+            r#"{"pursuit": {"lookahead_tim": 0.6}}"#,
+            "pursuit.lookahead_tim",
+        ),
+        (r#"{"sim": {"odom": {"typo": 1}}}"#, "sim.odom.typo"),
+        (
+            r#"{"nbv": {"gain": {"estimator": {"fast": {"x": 1}}}}}"#,
+            "nbv.gain.estimator.fast.x",
+        ),
+        (
+            r#"{"prm": {"connection": {"rule": "k_nearest", "k": 3, "kk": 1}}}"#,
+            "prm.connection.kk",
+        ),
+        (r#"{"sim": {"dt": "fast"}}"#, "sim.dt"),
+        (r#"{"nbv": {"prm": {"samples": 100}}}"#, "nbv.prm"),
+        (
+            r#"{"belief": {"odometry": {"rot_per_m": 0.1}}}"#,
+            "belief.odometry",
+        ),
+    ];
+    for (i, (text, field)) in cases.iter().enumerate() {
+        let p = tmp.path().join(format!("p{i}.json"));
+        std::fs::write(&p, text).unwrap();
+        let p = p.to_str().unwrap();
+        assert_exit2(&["explore", "--params", p, "--out", o], field);
+        assert_exit2(&["bench", "explore", "--params", p, "--out", o], field);
+        assert_exit2(&["explore", "--print-params", "--params", p], field);
+        assert!(!out.exists(), "{text}: {:?}", files_in(&out));
+    }
+}
+
+/// `--print-params` prints the full defaults, which read back unchanged as a params file.
+#[test]
+fn print_params_prints_the_defaults_that_read_back() {
+    let printed = run_ok(&["explore", "--print-params"], "");
+    let defaults = serde_json::to_value(eval::explore::ExploreParams::default()).unwrap();
+    assert_eq!(printed, defaults);
+    assert_eq!(
+        run_ok(&["bench", "explore", "--print-params"], ""),
+        defaults
+    );
+    let tmp = tempfile::tempdir().unwrap();
+    let p = tmp.path().join("params.json");
+    std::fs::write(&p, serde_json::to_string_pretty(&printed).unwrap()).unwrap();
+    let again = run_ok(
+        &["explore", "--print-params", "--params", p.to_str().unwrap()],
+        "",
+    );
+    assert_eq!(again, defaults);
 }

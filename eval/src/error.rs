@@ -48,6 +48,16 @@ pub enum EvalError {
         /// The field at fault.
         field: String,
     },
+    /// A fault of the qualitative map about one named input (`what`: an estimate, a
+    /// triplet).
+    #[error("{what}: {source}")]
+    QmapAt {
+        /// The input at fault.
+        what: String,
+        /// The fault.
+        #[source]
+        source: qmap::error::QmapError,
+    },
     /// A failure inside another qexplore crate, with its message.
     #[error("{0}")]
     Upstream(String),
@@ -106,6 +116,21 @@ impl EvalError {
         EvalError::InvalidParam {
             field: field.into(),
             reason: reason.into(),
+        }
+    }
+}
+
+impl EvalError {
+    /// A `qmap` fault of a parameter struct nested at `prefix` as an [`EvalError`]: its
+    /// parameter faults become [`EvalError::InvalidParam`] / [`EvalError::NonFinite`]
+    /// naming `prefix.field`; other faults keep their source ([`EvalError::Qmap`]).
+    pub fn from_qmap_within(prefix: &str, e: qmap::error::QmapError) -> Self {
+        match e.within(prefix) {
+            qmap::error::QmapError::InvalidParam { field, reason } => {
+                EvalError::InvalidParam { field, reason }
+            }
+            qmap::error::QmapError::NonFinite { field } => EvalError::NonFinite { field },
+            other => EvalError::Qmap(other),
         }
     }
 }

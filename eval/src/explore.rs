@@ -322,7 +322,9 @@ pub fn explore_with_map(
         if let Status::Done(r) = out.status {
             break r;
         }
-        if sim.ticks() > max_cycles + 10_000 {
+        // The core ends a run by twice its cycle budget at the latest; beyond that it
+        // is at fault.
+        if sim.ticks() > max_cycles.saturating_mul(2).saturating_add(10_000) {
             return Err(EvalError::Upstream(
                 "the core kept running past its cycle budget".into(),
             ));

@@ -105,6 +105,7 @@ pub struct OccupancyRaster {
 
 /// How pixel values become occupancy (the YAML `mode`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[non_exhaustive]
 pub enum MapMode {
     /// Three classes by the two thresholds.
     Trinary,

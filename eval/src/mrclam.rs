@@ -664,6 +664,7 @@ pub fn groundtruth_at(gt: &[GtRow], t: f64) -> Option<[f64; 3]> {
 /// Single-triplet estimator.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum MrclamMethod {
     /// The seed's geometry-only chain (`qmap::estimate`, fast).
     Fast,
@@ -702,6 +703,7 @@ impl MrclamMethod {
 /// Which measurements of a sighting the estimator uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
+#[non_exhaustive]
 pub enum SensorUse {
     /// Bearings only (the seed's camera model).
     Bearing,
@@ -726,6 +728,7 @@ impl std::str::FromStr for SensorUse {
 /// Where the view poses come from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum PoseSource {
     /// Integrated odometry (what a robot has).
     Odometry,
@@ -736,6 +739,7 @@ pub enum PoseSource {
 /// Composition method of the full map.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum Propagation {
     /// The seed's greedy single pass.
     Greedy,
@@ -880,7 +884,7 @@ impl MrclamParams {
         }
         self.refine
             .validate()
-            .map_err(|e| EvalError::param("mrclam.refine", e.to_string()))
+            .map_err(|e| EvalError::from_qmap_within("mrclam", e))
     }
 }
 
@@ -1266,8 +1270,12 @@ pub fn evaluate(
             let l = &ds.landmarks[&s];
             [l.x, l.y]
         };
-        qmap::edc::classify(pos(id[0]), pos(id[1]), pos(id[2]))
-            .map_err(|e| EvalError::Upstream(format!("truth of triplet {id:?}: {e}")))
+        qmap::edc::classify(pos(id[0]), pos(id[1]), pos(id[2])).map_err(|source| {
+            EvalError::QmapAt {
+                what: format!("truth of triplet {id:?}"),
+                source,
+            }
+        })
     };
     let jobs: Vec<(TripletId, Vec<usize>)> = seen
         .iter()
@@ -1311,7 +1319,7 @@ pub fn evaluate(
         });
     }
     let composed = if params.compose && !estimates.is_empty() {
-        let up = |e: qmap::error::QmapError| EvalError::Upstream(e.to_string());
+        let up = EvalError::Qmap;
         let mut graph = TripletGraph::new(GraphParams::default());
         let ls: Vec<u32> = landmarks.iter().copied().collect();
         for a in 0..ls.len() {
@@ -1479,7 +1487,13 @@ impl ExportParams {
             ..SimParams::default()
         }
         .validate()
-        .map_err(|e| EvalError::param("export.odom", e.to_string()))
+        .map_err(|e| match e {
+            EvalError::InvalidParam { field, reason } => EvalError::InvalidParam {
+                field: field.replacen("sim.", "export.", 1),
+                reason,
+            },
+            other => other,
+        })
     }
 }
 
@@ -1583,7 +1597,7 @@ pub fn export_synthetic(
     };
     let mut sim = Sim::new(&w, sim_params, params.seed)?;
     let mut rng = ChaCha8Rng::seed_from_u64(qmap::estimate::mix_seed(params.seed, 0xC0FFEE));
-    let up = |e: topo_graph::error::TopoError| EvalError::Upstream(e.to_string());
+    let up = EvalError::Topo;
     let set = w.obstacle_set(true)?;
     let margin = 0.15;
     let checker =

@@ -186,8 +186,7 @@ pub fn true_state(world: &World, id: [u32; 3]) -> Result<State, EvalError> {
             .map(|l| [l.x, l.y])
             .ok_or_else(|| EvalError::param("triplet", format!("unknown landmark id {k}")))
     };
-    qmap::edc::classify(pos(id[0])?, pos(id[1])?, pos(id[2])?)
-        .map_err(|e| EvalError::Upstream(e.to_string()))
+    qmap::edc::classify(pos(id[0])?, pos(id[1])?, pos(id[2])?).map_err(EvalError::Qmap)
 }
 
 /// True states of all canonical triplets (keyed by id). `O(n³)`.
@@ -214,8 +213,10 @@ pub fn score_estimates(
         if !truth.contains_key(&e.id) {
             continue;
         }
-        let d = Dist::from_weights(&e.p)
-            .map_err(|err| EvalError::param(format!("estimate {:?}", e.id), err.to_string()))?;
+        let d = Dist::from_weights(&e.p).map_err(|source| EvalError::QmapAt {
+            what: format!("estimate {:?}", e.id),
+            source,
+        })?;
         if by_id.insert(e.id, (e, d)).is_some() {
             return Err(EvalError::param(
                 format!("estimate {:?}", e.id),

@@ -106,11 +106,11 @@ impl Default for SimParams {
 }
 
 impl SimParams {
-    /// Check ranges: `dt` in (0, 1] s, 4 to 100 000 beams, noise variances finite and in
+    /// Check ranges: `dt` in [10⁻⁴, 1] s, 4 to 100 000 beams, noise variances finite and in
     /// [0, 100].
     pub fn validate(&self) -> Result<(), EvalError> {
-        if !(self.dt.is_finite() && self.dt > 0.0 && self.dt <= 1.0) {
-            return Err(EvalError::param("sim.dt", "must be in (0, 1] s"));
+        if !(self.dt.is_finite() && (1e-4..=1.0).contains(&self.dt)) {
+            return Err(EvalError::param("sim.dt", "must be in [0.0001, 1] s"));
         }
         if !(4..=100_000).contains(&self.scan_beams) {
             return Err(EvalError::param("sim.scan_beams", "must be in 4..=100000"));

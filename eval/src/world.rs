@@ -392,7 +392,7 @@ impl World {
     /// `obstacles.len() + k` for `landmarks[k]`). The robot radius is *not* added:
     /// query with it. `O(n log n)` in the number of primitives.
     pub fn obstacle_set(&self, include_landmarks: bool) -> Result<ObstacleSet, WorldError> {
-        let up = |e: topo_graph::error::TopoError| EvalError::Upstream(e.to_string());
+        let up = EvalError::Topo;
         let mut set = ObstacleSet::new();
         let b = self.bounds;
         set.set_bounds(b[0], b[1], b[2], b[3]).map_err(up)?;

@@ -96,6 +96,7 @@ const ATTEMPTS: usize = 8;
     Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default, Serialize, Deserialize,
 )]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum WorldKind {
     /// Walls (or boxes) on a grid, a braided maze.
     #[default]

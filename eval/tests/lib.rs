@@ -3,6 +3,7 @@
 mod explore;
 mod mapserver;
 mod mrclam;
+mod params;
 mod record;
 mod sim;
 mod tfg_office;

@@ -231,6 +231,7 @@ struct Pending {
 
 /// Where the pose estimate comes from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub enum PoseSource {
     /// The EKF estimates the pose from odometry and landmarks (SLAM).
     Slam,

@@ -23,6 +23,7 @@ pub struct Frontier {
 
 /// Why a candidate was generated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub enum CandidateKind {
     /// Around a landmark (its id).
     Landmark(u32),

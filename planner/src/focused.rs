@@ -40,6 +40,7 @@ use serde::{Deserialize, Serialize};
 
 /// Which collision-probability approximation to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[non_exhaustive]
 pub enum CollisionModel {
     /// The seed's `exp(−δᵀ Σ⁻¹ δ)`.
     #[default]

@@ -557,6 +557,7 @@ pub struct GainTerms {
 /// Which stage of the two-stage scorer produced a candidate's gain terms.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum GainStage {
     /// Stage A only: the view-geometry surrogate.
     #[default]

@@ -171,6 +171,7 @@ impl PursuitParams {
 
 /// What the controller is doing.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[non_exhaustive]
 pub enum PursuitStatus {
     /// No path has been given.
     Idle,

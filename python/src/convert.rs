@@ -75,6 +75,18 @@ pub fn from_py<T: serde::de::DeserializeOwned>(obj: &Bound<'_, PyAny>, name: &st
     pythonize::depythonize::<T>(obj).map_err(|e| bad(format!("{name}: {e}")))
 }
 
+/// A parameter struct from a Python dict, read strictly as a `--params` file is: an
+/// unknown key or a value of the wrong type at any depth is a `ValueError` naming its
+/// full path (`params: qualmap.typo_field: unknown field ...`).
+pub fn params_from_py<T: serde::de::DeserializeOwned>(
+    obj: &Bound<'_, PyAny>,
+    name: &str,
+) -> PyResult<T> {
+    let value: serde_json::Value =
+        pythonize::depythonize(obj).map_err(|e| bad(format!("{name}: {e}")))?;
+    eval::params::from_value_at(value, "").map_err(|e| bad(format!("{name}: {e}")))
+}
+
 /// A serialisable value as the Python data `json.loads` would make of its JSON (dicts,
 /// lists, floats, ints, strings, `None` — non-finite floats become `None` as in JSON),
 /// so that outputs equal the command-line tool's documents.

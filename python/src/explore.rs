@@ -11,7 +11,7 @@ use planner::explorer::{DecisionContext, Outcome, Policy, PolicyKind, StopReason
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use crate::convert::{bad, from_py, given, internal, repr, to_count, to_py, to_str, to_u64};
+use crate::convert::{bad, given, internal, repr, to_count, to_py, to_str, to_u64};
 use crate::world::world_arg;
 
 /// The only landmark sensor mode the simulator host offers.
@@ -24,7 +24,7 @@ pub fn explore_params(params: Option<&Bound<'_, PyAny>>) -> PyResult<ExplorePara
     let Some(d) = params.filter(|p| !p.is_none()) else {
         return Ok(ExploreParams::default());
     };
-    let p: ExploreParams = from_py(d, "params")?;
+    let p: ExploreParams = crate::convert::params_from_py(d, "params")?;
     p.validate().map_err(|e| bad(format!("params: {e}")))?;
     Ok(p)
 }

@@ -245,7 +245,7 @@ impl Explorer {
         let b = vector(bounds, "bounds", 4)?;
         let s = vector(start, "start", 3)?;
         let params: ExplorerParams = match params.filter(|p| !p.is_none()) {
-            Some(d) => from_py(d, "params")?,
+            Some(d) => crate::convert::params_from_py(d, "params")?,
             None => ExplorerParams::default(),
         };
         params.validate().map_err(|e| bad(format!("params: {e}")))?;

@@ -101,6 +101,7 @@ pub enum GNode {
 /// Which propagation method to run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "method", rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum Method {
     /// Exact marginals ([`crate::propagate::exact`]).
     Exact(ExactParams),

@@ -57,6 +57,7 @@ use crate::refine::{PosePrior, RefineParams, refine_triplet, refine_triplet_pose
 /// Where a triplet's estimate came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum Source {
     /// Estimated from the robot's own views of the three landmarks.
     Observed,

@@ -220,6 +220,8 @@ pub fn run(args: Args) -> CliResult {
         }
         params.core.max_steps = Some(m);
     }
+    // The overrides are checked too, before anything is written.
+    params.validate()?;
     prepare_out_dir(&args.out)?;
     let seeds: Vec<u64> = (0..args.seeds).collect();
     let started = Instant::now();

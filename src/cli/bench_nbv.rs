@@ -57,15 +57,25 @@ fn internal(e: impl std::fmt::Display) -> CliError {
     CliError::Internal(anyhow::anyhow!("{e}"))
 }
 
+/// A failed decision: no candidate is exit 3, bad input exit 2, anything else exit 1.
+fn no_decision(e: planner::PlannerError) -> CliError {
+    use planner::PlannerError as P;
+    match e {
+        P::NoCandidate(_) | P::NothingToExplore => CliError::NoSolution(format!("{e}")),
+        P::NonFinite { .. } | P::InvalidParam { .. } => CliError::BadInput(format!("{e}")),
+        other => CliError::Internal(other.into()),
+    }
+}
+
 fn time_row(sc: &Scenario, repeats: usize, params: &NbvParams) -> Result<Row, CliError> {
     let params = params.clone();
     let mut prm = sc.roadmap(&params).map_err(internal)?;
     let ctx = sc.context();
     // Warm-up (validates the PRM edges once, as a running planner would have).
-    let first = decide(&ctx, &mut prm, &params).map_err(|e| CliError::NoSolution(e.to_string()))?;
+    let first = decide(&ctx, &mut prm, &params).map_err(no_decision)?;
     let mut times = Vec::new();
     for _ in 0..repeats.max(1) {
-        let d = decide(&ctx, &mut prm, &params).map_err(|e| CliError::NoSolution(e.to_string()))?;
+        let d = decide(&ctx, &mut prm, &params).map_err(no_decision)?;
         times.push(d.elapsed_ms);
     }
     times.sort_by(f64::total_cmp);

@@ -116,7 +116,7 @@ pub fn run(args: Args) -> CliResult {
         methods,
         ..BenchConfig::default()
     };
-    let report = run_bench_report(&cfg).map_err(|e| CliError::bad(e.to_string()))?;
+    let report = run_bench_report(&cfg)?;
     emit_json(&Output {
         trials: cfg.trials,
         views: cfg.views,

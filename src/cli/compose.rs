@@ -97,8 +97,7 @@ pub fn run(args: Args) -> CliResult {
             seed: args.seed,
             bbox: bbox.unwrap_or(DEFAULT_BOX),
         };
-        generated =
-            CompositionTable::generate(&params).map_err(|e| CliError::bad(e.to_string()))?;
+        generated = CompositionTable::generate(&params).map_err(CliError::from)?;
         &generated
     };
     let elapsed_ms = t0.elapsed().as_secs_f64() * 1e3;
@@ -116,7 +115,7 @@ pub fn run(args: Args) -> CliResult {
                 seed,
                 bbox: table.bbox(),
             })
-            .map_err(|e| CliError::bad(e.to_string()))?;
+            .map_err(CliError::from)?;
             Some(TvCheck {
                 samples: n,
                 seed,

@@ -245,6 +245,8 @@ pub fn run(args: Args) -> CliResult {
             )));
         }
     };
+    // The overrides are checked too, before anything is written.
+    params.validate()?;
     prepare_out_dir(&args.out)?;
 
     let bar = if std::io::stderr().is_terminal() {
@@ -274,7 +276,7 @@ pub fn run(args: Args) -> CliResult {
         &mut on_progress,
     );
     bar.finish_and_clear();
-    let (mut rec, robot_map) = result.map_err(|e| CliError::Internal(anyhow::anyhow!("{e}")))?;
+    let (mut rec, robot_map) = result?;
     rec.elapsed_ms = started.elapsed().as_secs_f64() * 1000.0;
 
     let (svg, png) = render_maps(&world, &rec, &args.out)?;

@@ -68,6 +68,69 @@ impl From<qexplore::commands::CommandError> for CliError {
     }
 }
 
+/// Is a `qmap` fault one of the input (exit 2)? Every fault that names an input is; a
+/// broken composition table is internal.
+fn qmap_input(e: &qmap::error::QmapError) -> bool {
+    !matches!(e, qmap::error::QmapError::Table(_))
+}
+
+/// Is a `topo_graph` fault one of the input (exit 2)? All are: each names a bad
+/// geometry, parameter, query or id.
+fn topo_input(_: &topo_graph::TopoError) -> bool {
+    true
+}
+
+/// Is a planner fault one of the input (exit 2)? Bad numbers, parameters and ids are,
+/// and so are the faults of the layers below that are; a solver failure is internal.
+fn planner_input(e: &planner::PlannerError) -> bool {
+    use planner::PlannerError as P;
+    match e {
+        P::NonFinite { .. } | P::InvalidParam { .. } | P::UnknownLandmark(_) => true,
+        P::Topo(t) => topo_input(t),
+        P::Qmap(q) => qmap_input(q),
+        _ => false,
+    }
+}
+
+impl From<eval::error::EvalError> for CliError {
+    /// Input faults (a bad world, file, line or parameter, and the input faults of the
+    /// crates below) exit 2; everything else, 1.
+    fn from(e: eval::error::EvalError) -> Self {
+        use eval::error::EvalError as E;
+        let input = match &e {
+            E::InvalidWorld { .. }
+            | E::Parse(_)
+            | E::Io { .. }
+            | E::UnknownWorld { .. }
+            | E::InvalidParam { .. }
+            | E::NonFinite { .. }
+            | E::File { .. }
+            | E::Line { .. } => true,
+            E::QmapAt { source, .. } => qmap_input(source),
+            E::Planner(p) => planner_input(p),
+            E::Qmap(q) => qmap_input(q),
+            E::Topo(t) => topo_input(t),
+            _ => false,
+        };
+        if input {
+            CliError::BadInput(e.to_string())
+        } else {
+            CliError::Internal(e.into())
+        }
+    }
+}
+
+impl From<qmap::error::QmapError> for CliError {
+    /// Input faults exit 2, a broken table 1.
+    fn from(e: qmap::error::QmapError) -> Self {
+        if qmap_input(&e) {
+            CliError::BadInput(e.to_string())
+        } else {
+            CliError::Internal(e.into())
+        }
+    }
+}
+
 impl From<anyhow::Error> for CliError {
     fn from(e: anyhow::Error) -> Self {
         CliError::Internal(e)

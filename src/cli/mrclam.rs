@@ -90,15 +90,11 @@ pub fn run(args: Args) -> CliResult {
     if let Some(s) = args.seed {
         params.seed = s;
     }
-    params
-        .validate()
-        .map_err(|e| CliError::bad(e.to_string()))?;
+    params.validate().map_err(CliError::from)?;
     let t0 = std::time::Instant::now();
-    let ds = Dataset::open(&args.dir).map_err(|e| CliError::bad(e.to_string()))?;
-    let log = ds
-        .robot(args.robot)
-        .map_err(|e| CliError::bad(e.to_string()))?;
-    let report = evaluate(&ds, &log, &params).map_err(|e| CliError::bad(e.to_string()))?;
+    let ds = Dataset::open(&args.dir).map_err(CliError::from)?;
+    let log = ds.robot(args.robot).map_err(CliError::from)?;
+    let report = evaluate(&ds, &log, &params).map_err(CliError::from)?;
     emit_json(&Output {
         dir: args.dir.display().to_string(),
         report: &report,

@@ -109,6 +109,10 @@ pub fn run(args: Args) -> CliResult {
         }
         params.samples = n;
     }
+    // Checked before any work (the only fields set from the command line).
+    params
+        .validate()
+        .map_err(|e| CliError::bad(format!("--samples / --seed: {e}")))?;
     let t0 = Instant::now();
     let b = world.bounds;
     let mut prm = Prm::build(
@@ -117,7 +121,7 @@ pub fn run(args: Args) -> CliResult {
         Point::new(b[2], b[3]),
         params,
     )
-    .map_err(|e| CliError::bad(e.to_string()))?;
+    .map_err(|e| CliError::bad(format!("roadmap: {e}")))?;
     let result = prm.plan(&checker, from, to);
     let elapsed_ms = t0.elapsed().as_secs_f64() * 1e3;
     let path = match result {
@@ -131,7 +135,7 @@ pub fn run(args: Args) -> CliResult {
         Err(e @ (TopoError::StartInvalid { .. } | TopoError::GoalInvalid { .. })) => {
             return Err(CliError::bad(e.to_string()));
         }
-        Err(e) => return Err(CliError::Internal(anyhow::anyhow!(e.to_string()))),
+        Err(e) => return Err(CliError::Internal(e.into())),
     };
     emit_json(&Output {
         path: path.points.iter().map(|p| [p.x, p.y]).collect(),

@@ -98,10 +98,8 @@ fn generate(a: GenerateArgs) -> CliResult {
         }
         params.size = Some(s);
     }
-    params
-        .validate()
-        .map_err(|e| CliError::bad(e.to_string()))?;
-    let world = generate_with(&params).map_err(|e| CliError::bad(e.to_string()))?;
+    params.validate().map_err(CliError::from)?;
+    let world = generate_with(&params).map_err(CliError::from)?;
     let reachable = eval::reach::reachable_landmarks(&world, world.robot.radius, GRID_CELL)
         .map_err(|e| CliError::Internal(e.into()))?;
     let text = serde_json::to_string_pretty(&world).map_err(|e| CliError::Internal(e.into()))?;

@@ -29,6 +29,16 @@ impl CommandError {
     }
 }
 
+impl From<qmap::error::QmapError> for CommandError {
+    /// A `qmap` fault: bad input, except a broken composition table (internal).
+    fn from(e: qmap::error::QmapError) -> Self {
+        match e {
+            qmap::error::QmapError::Table(_) => CommandError::Internal(e.to_string()),
+            other => CommandError::BadInput(other.to_string()),
+        }
+    }
+}
+
 /// Check that every number is finite, naming `field[i]` if not.
 ///
 /// # Errors

@@ -107,8 +107,7 @@ pub fn estimate_triplet(
     let noise = Noise::from_deg(input.azimuth_noise_deg, input.heading_noise_deg);
     let params = input.params.unwrap_or_default();
     let t0 = std::time::Instant::now();
-    let mut est = TripletEstimator::new(method, noise, params, seed)
-        .map_err(|e| CommandError::bad(e.to_string()))?;
+    let mut est = TripletEstimator::new(method, noise, params, seed).map_err(CommandError::from)?;
     for (i, v) in input.views.iter().enumerate() {
         est.add_view(*v)
             .map_err(|e| CommandError::bad(format!("views[{i}]: {e}")))?;

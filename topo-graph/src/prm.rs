@@ -45,9 +45,12 @@ use crate::collision::{Point, ValidityChecker};
 use crate::error::TopoError;
 use crate::path::{Item, Path, polyline_length};
 
-/// How new roadmap nodes are connected to their neighbours.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(tag = "rule", rename_all = "snake_case", deny_unknown_fields)]
+/// How new roadmap nodes are connected to their neighbours. As JSON:
+/// `{"rule": "k_nearest", "k": 10}`, `{"rule": "k_prm_star"}`, `{"rule": "radius_prm_star"}`;
+/// any other key is refused (serde's internally tagged unit variants would ignore it).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(tag = "rule", rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum Connection {
     /// A fixed number of nearest neighbours.
     KNearest {
@@ -58,6 +61,30 @@ pub enum Connection {
     KPrmStar,
     /// PRM*'s radius `r(n) = γ (ln n / n)^{1/2}`.
     RadiusPrmStar,
+}
+
+impl<'de> Deserialize<'de> for Connection {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Doc {
+            rule: String,
+            k: Option<usize>,
+        }
+        const RULES: &[&str] = &["k_nearest", "k_prm_star", "radius_prm_star"];
+        let doc = Doc::deserialize(d)?;
+        match (doc.rule.as_str(), doc.k) {
+            ("k_nearest", Some(k)) => Ok(Connection::KNearest { k }),
+            ("k_nearest", None) => Err(D::Error::missing_field("k")),
+            ("k_prm_star", None) => Ok(Connection::KPrmStar),
+            ("radius_prm_star", None) => Ok(Connection::RadiusPrmStar),
+            ("k_prm_star" | "radius_prm_star", Some(_)) => {
+                Err(D::Error::unknown_field("k", &["rule"]))
+            }
+            (other, _) => Err(D::Error::unknown_variant(other, RULES)),
+        }
+    }
 }
 
 /// Parameters of the roadmap and of its queries.

@@ -335,6 +335,7 @@ impl SurfaceMap {
 /// topological feature graph of `topo_graph::tfg` (surfaces merged across scans, shared
 /// corner vertices). Both take the same scans at the pose estimate.
 #[derive(Debug, Clone)]
+#[non_exhaustive]
 pub enum KnownMap {
     /// Scan segments kept when new ([`SurfaceMap`]).
     Surfaces(SurfaceMap),

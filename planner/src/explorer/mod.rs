@@ -371,7 +371,6 @@ impl ExplorerParams {
             ("inflation", self.inflation),
             ("safety_margin", self.safety_margin),
             ("safety_lookahead", self.safety_lookahead),
-            ("landmark_radius", self.landmark_radius),
             ("stuck_distance", self.stuck_distance),
             ("failed_goal_radius", self.failed_goal_radius),
             ("frontier_search", self.frontier_search),
@@ -379,6 +378,7 @@ impl ExplorerParams {
         ] {
             check_range(f, v, 0.0, 100.0)?;
         }
+        check_range("landmark_radius", self.landmark_radius, 1e-3, 100.0)?;
         check_range("nbv_min_gain", self.nbv_min_gain, 0.0, f64::INFINITY)?;
         self.qualmap.validate()?;
         self.nbv.validate().map_err(|e| within("nbv", e))?;
@@ -574,6 +574,7 @@ impl std::fmt::Display for ReplanReason {
 
 /// How the robot moved since the last cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
 pub enum Motion {
     /// Nothing to report (the first cycle, or a host without odometry this cycle).
     None,
@@ -1036,6 +1037,13 @@ impl Explorer {
         let mut replanned = None;
         if self.stop_requested {
             return self.finish(StopReason::HostRequest, observer);
+        }
+        // The cycle budget is checked at decisions; a hard bound of twice the budget (at
+        // least budget + 1000) ends a run that never decides again (a vanishing `dt`:
+        // neither time nor the robot advances, so no re-plan trigger fires).
+        let (_, max_ticks) = self.budget;
+        if self.cycles >= max_ticks.saturating_add(max_ticks.max(1000)) {
+            return self.finish(StopReason::CycleBudget { cycles: max_ticks }, observer);
         }
         // Check the current goal.
         let mut need: Option<ReplanReason> = self.pending.take();

@@ -68,6 +68,7 @@ pub struct Plan {
 
 /// What a policy answers.
 #[derive(Debug, Clone, PartialEq)]
+#[non_exhaustive]
 pub enum Outcome {
     /// Go there.
     Goal(Plan),
@@ -266,6 +267,7 @@ pub trait Policy: Send {
 /// Which built-in policy drives the exploration.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum PolicyKind {
     /// Next-best view by expected ISC gain (the planner).
     Nbv,

@@ -227,6 +227,7 @@ impl Noise {
 /// Estimation method (see the module docs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum Method {
     /// Sample-based with the motion model.
     Full,

@@ -86,6 +86,7 @@ pub struct FullParams {
 /// Sampler of [`Method::Full`](super::Method::Full).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum FullSampler {
     /// Importance sampling over joint A/B-azimuth and heading noise draws with
     /// α-quadrature along the first locus (see the module docs). The default.
