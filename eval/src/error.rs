@@ -42,8 +42,8 @@ pub enum EvalError {
         /// What is wrong with it.
         reason: String,
     },
-    /// A number that must be finite is NaN or infinite.
-    #[error("{field} is not a finite number")]
+    /// A parameter that must be finite is NaN or infinite.
+    #[error("invalid parameter {field}: must be a finite number")]
     NonFinite {
         /// The field at fault.
         field: String,

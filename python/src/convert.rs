@@ -82,9 +82,40 @@ pub fn params_from_py<T: serde::de::DeserializeOwned>(
     obj: &Bound<'_, PyAny>,
     name: &str,
 ) -> PyResult<T> {
+    // JSON has no NaN or infinity: name a non-finite float before the conversion.
+    if let Some(path) = non_finite_at(obj, "") {
+        return Err(bad(format!(
+            "{name}: invalid parameter {path}: must be a finite number"
+        )));
+    }
     let value: serde_json::Value =
         pythonize::depythonize(obj).map_err(|e| bad(format!("{name}: {e}")))?;
     eval::params::from_value_at(value, "").map_err(|e| bad(format!("{name}: {e}")))
+}
+
+/// The path (`a.b[2]`) of the first non-finite float inside dicts and lists, if any.
+fn non_finite_at(obj: &Bound<'_, PyAny>, path: &str) -> Option<String> {
+    use pyo3::types::{PyDict, PyFloat, PyList};
+    if let Ok(d) = obj.cast::<PyDict>() {
+        for (k, v) in d.iter() {
+            let key = k.str().map(|s| s.to_string()).unwrap_or_default();
+            let p = if path.is_empty() { key } else { format!("{path}.{key}") };
+            if let Some(found) = non_finite_at(&v, &p) {
+                return Some(found);
+            }
+        }
+    } else if let Ok(l) = obj.cast::<PyList>() {
+        for (i, v) in l.iter().enumerate() {
+            if let Some(found) = non_finite_at(&v, &format!("{path}[{i}]")) {
+                return Some(found);
+            }
+        }
+    } else if let Ok(f) = obj.cast::<PyFloat>()
+        && !f.value().is_finite()
+    {
+        return Some(path.to_string());
+    }
+    None
 }
 
 /// A serialisable value as the Python data `json.loads` would make of its JSON (dicts,
