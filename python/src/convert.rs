@@ -23,6 +23,7 @@ pub fn command_err(e: CommandError) -> PyErr {
     match e {
         CommandError::BadInput(m) => bad(m),
         CommandError::Internal(m) => internal(m),
+        other => internal(other.to_string()),
     }
 }
 

@@ -52,6 +52,32 @@ impl Default for TableParams {
     }
 }
 
+impl TableParams {
+    /// Check every field: `samples` ≥ 1; `bbox` finite with `xmin < xmax`, `ymin < ymax`.
+    /// `seed` is free. O(1).
+    ///
+    /// # Errors
+    /// [`QmapError::InvalidParam`] / [`QmapError::NonFinite`] naming the field.
+    pub fn validate(&self) -> Result<(), QmapError> {
+        if self.samples == 0 {
+            return Err(QmapError::param("samples", "must be at least 1"));
+        }
+        if let Some(i) = self.bbox.iter().position(|v| !v.is_finite()) {
+            return Err(QmapError::NonFinite {
+                field: format!("bbox[{i}]"),
+            });
+        }
+        let b = self.bbox;
+        if !(b[0] < b[1] && b[2] < b[3]) {
+            return Err(QmapError::param(
+                "bbox",
+                "needs xmin < xmax and ymin < ymax",
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Rejection sampler of points uniform in one EDC state intersected with a box.
 ///
 /// Proposals are drawn uniformly in the state's own bounding rectangle intersected with
@@ -235,6 +261,7 @@ impl CompositionTable {
     ///
     /// Cost `O(400 · samples)` classifications, spread over the rayon pool.
     pub fn generate(params: &TableParams) -> Result<Self, QmapError> {
+        params.validate()?;
         let raw = sample_counts(params, N, 0, |_, c, d| {
             let d = d?;
             let p = bc_to_ab(c, d);

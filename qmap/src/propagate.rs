@@ -909,6 +909,25 @@ impl Default for ExactParams {
     }
 }
 
+impl ExactParams {
+    /// Check every field: both limits at least 1. O(1).
+    ///
+    /// # Errors
+    /// [`QmapError::InvalidParam`] naming the field.
+    pub fn validate(&self) -> Result<(), QmapError> {
+        if self.max_factor_entries == 0 {
+            return Err(QmapError::param("max_factor_entries", "must be at least 1"));
+        }
+        if self.max_cluster_entries == 0 {
+            return Err(QmapError::param(
+                "max_cluster_entries",
+                "must be at least 1",
+            ));
+        }
+        Ok(())
+    }
+}
+
 #[derive(Debug, Clone)]
 struct Tensor {
     vars: Vec<usize>,
@@ -1132,6 +1151,7 @@ fn min_fill_order(
     model: &Model,
     params: &ExactParams,
 ) -> Result<(Vec<usize>, Vec<Vec<usize>>), QmapError> {
+    params.validate()?;
     use rand::SeedableRng;
     let first = greedy_order(model, params, false, None);
     let mut best: Option<Order> = first.as_ref().ok().cloned();
@@ -1383,6 +1403,31 @@ impl Default for BpParams {
     }
 }
 
+impl BpParams {
+    /// Check every field: `damping` in [0, 1), `max_iters` in 1..=1 000 000 (the
+    /// iteration bound of [`loopy_bp`]), `tol` finite and ≥ 0. O(1).
+    ///
+    /// # Errors
+    /// [`QmapError::InvalidParam`] / [`QmapError::NonFinite`] naming the field.
+    pub fn validate(&self) -> Result<(), QmapError> {
+        if !self.damping.is_finite() {
+            return Err(QmapError::NonFinite {
+                field: "damping".into(),
+            });
+        }
+        if !(0.0..1.0).contains(&self.damping) {
+            return Err(QmapError::param("damping", "must be in [0, 1)"));
+        }
+        if !(1..=1_000_000).contains(&self.max_iters) {
+            return Err(QmapError::param("max_iters", "must be in 1..=1000000"));
+        }
+        if !(self.tol.is_finite() && self.tol >= 0.0) {
+            return Err(QmapError::param("tol", "must be a finite number >= 0"));
+        }
+        Ok(())
+    }
+}
+
 /// Damped synchronous loopy belief propagation (sum-product).
 ///
 /// Messages factor→variable start uniform; each iteration computes every
@@ -1393,12 +1438,7 @@ impl Default for BpParams {
 ///
 /// Complexity `O(iters · (F·nnz + E·n))`, `E` the number of factor–variable edges.
 pub fn loopy_bp(model: &Model, params: &BpParams) -> Result<Marginals, QmapError> {
-    if !(0.0..1.0).contains(&params.damping) || !params.tol.is_finite() {
-        return Err(QmapError::InvalidModel(format!(
-            "loopy BP needs damping in [0, 1) and a finite tolerance, got {} and {}",
-            params.damping, params.tol
-        )));
-    }
+    params.validate()?;
     let n = model.n;
     let nv = model.num_vars();
     let nf = model.factors.len();

@@ -24,6 +24,7 @@ pub mod worlds;
 
 /// A command's failure, carrying the exit status the contract gives it.
 #[derive(Debug)]
+#[non_exhaustive]
 pub enum CliError {
     /// Bad input: malformed JSON, non-finite numbers, wrong lengths, unknown ids,
     /// missing files, invalid worlds or options. Exit status 2.
@@ -64,6 +65,7 @@ impl From<qexplore::commands::CommandError> for CliError {
         match e {
             qexplore::commands::CommandError::BadInput(m) => CliError::BadInput(m),
             qexplore::commands::CommandError::Internal(m) => CliError::Internal(anyhow::anyhow!(m)),
+            other => CliError::Internal(other.into()),
         }
     }
 }

@@ -13,6 +13,7 @@ pub mod triplet;
 /// Why a command failed: bad input (the command-line tool exits with status 2) or an
 /// internal fault (status 1). The message names the field at fault.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum CommandError {
     /// Bad input: non-finite numbers, wrong lengths, degenerate triplets, bad options.
     #[error("{0}")]

@@ -1280,7 +1280,7 @@ mod tests {
         assert!(PrmParams::default().validate().is_ok());
         let name_of = |q: PrmParams| match q.validate() {
             Err(TopoError::InvalidParam { field: name, .. }) => name,
-            other => panic!("expected InvalidParameter, got {other:?}"),
+            other => panic!("expected InvalidParam, got {other:?}"),
         };
         let d = PrmParams::default;
         assert_eq!(name_of(PrmParams { samples: 0, ..d() }), "samples");

@@ -47,6 +47,22 @@ impl Default for VisibilityParams {
     }
 }
 
+impl VisibilityParams {
+    /// Check every field: `arc_step_deg` in (0, 90], `margin` finite and ≥ 0. O(1).
+    ///
+    /// # Errors
+    /// [`TopoError::InvalidParam`] naming the field.
+    pub fn validate(&self) -> Result<(), TopoError> {
+        if !(self.arc_step_deg > 0.0 && self.arc_step_deg <= 90.0) {
+            return Err(TopoError::param("arc_step_deg", "must be in (0, 90]"));
+        }
+        if !(self.margin.is_finite() && self.margin >= 0.0) {
+            return Err(TopoError::param("margin", "must be >= 0"));
+        }
+        Ok(())
+    }
+}
+
 #[derive(Debug, Clone, Copy)]
 struct Node {
     p: Point,
@@ -139,12 +155,7 @@ impl VisibilityGraph {
         if !(radius.is_finite() && radius >= 0.0) {
             return Err(TopoError::param("radius", format!("{radius} must be >= 0")));
         }
-        if !(params.arc_step_deg > 0.0 && params.arc_step_deg <= 90.0) {
-            return Err(TopoError::param("arc_step_deg", "must be in (0, 90]"));
-        }
-        if !(params.margin.is_finite() && params.margin >= 0.0) {
-            return Err(TopoError::param("margin", "must be >= 0"));
-        }
+        params.validate()?;
         let step = params.arc_step_deg.to_radians();
         let big_r = radius + params.margin.max(1e-9);
         let mut raw = Vec::new();

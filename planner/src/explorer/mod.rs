@@ -397,7 +397,9 @@ impl ExplorerParams {
         // would be silently replaced, so only their defaults are accepted.
         let nbv = NbvParams::default();
         let pursuit = PursuitParams::default();
-        let derived: [(&str, bool, &str); 7] = [
+        let qualmap = QualMapParams::default();
+        let from_sensor = self.qualmap.noise_from_sensor;
+        let derived: [(&str, bool, &str); 9] = [
             (
                 "nbv.prm",
                 self.nbv.prm == nbv.prm,
@@ -432,6 +434,16 @@ impl ExplorerParams {
                 "belief.sensor",
                 self.belief.sensor == crate::belief::SensorNoise::default(),
                 "the core takes it from the sensor model",
+            ),
+            (
+                "qualmap.azimuth_noise_deg",
+                !from_sensor || self.qualmap.azimuth_noise_deg == qualmap.azimuth_noise_deg,
+                "qualmap.noise_from_sensor is on: the sensor's noise is used",
+            ),
+            (
+                "qualmap.range_noise_m",
+                !from_sensor || self.qualmap.range_noise_m == qualmap.range_noise_m,
+                "qualmap.noise_from_sensor is on: the sensor's noise is used",
             ),
         ];
         for (field, default, why) in derived {
