@@ -1,4 +1,4 @@
-//! World files: the JSON format of `INTERFACE.md`, its validation, and the built-in
+//! World files: the JSON world format (`docs/cli.md`), its validation, and the built-in
 //! worlds embedded in the binary.
 //!
 //! A world is a rectangle of walls (`bounds`), polygonal obstacles, cylindrical
@@ -65,7 +65,7 @@ pub struct Pose {
 
 /// The robot: a disc with speed and yaw-rate limits.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(default)]
 pub struct RobotSpec {
     /// Disc radius (m).
     pub radius: f64,
@@ -87,7 +87,7 @@ impl Default for RobotSpec {
 
 /// The bearing camera and range sensor.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+#[serde(default)]
 pub struct SensorSpec {
     /// Field of view in degrees, centred on the heading, in (0, 360].
     pub fov_deg: f64,
@@ -110,7 +110,7 @@ impl Default for SensorSpec {
     }
 }
 
-/// A world: see the module documentation and `INTERFACE.md`.
+/// A world: see the module documentation.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct World {
     /// Name shown in reports.
