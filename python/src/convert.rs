@@ -100,7 +100,11 @@ fn non_finite_at(obj: &Bound<'_, PyAny>, path: &str) -> Option<String> {
     if let Ok(d) = obj.cast::<PyDict>() {
         for (k, v) in d.iter() {
             let key = k.str().map(|s| s.to_string()).unwrap_or_default();
-            let p = if path.is_empty() { key } else { format!("{path}.{key}") };
+            let p = if path.is_empty() {
+                key
+            } else {
+                format!("{path}.{key}")
+            };
             if let Some(found) = non_finite_at(&v, &p) {
                 return Some(found);
             }

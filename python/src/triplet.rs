@@ -90,7 +90,9 @@ pub fn estimate_triplet<'py>(
             None => default_heading_noise(),
         },
         params: match given(params) {
-            Some(o) => Some(crate::convert::params_from_py::<EstimatorParams>(o, "params")?),
+            Some(o) => Some(crate::convert::params_from_py::<EstimatorParams>(
+                o, "params",
+            )?),
             None => None,
         },
     };

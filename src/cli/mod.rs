@@ -71,10 +71,11 @@ impl From<qexplore::commands::CommandError> for CliError {
     }
 }
 
-/// Is a `qmap` fault one of the input (exit 2)? Every fault that names an input is; a
-/// broken composition table is internal.
-fn qmap_input(e: &qmap::error::QmapError) -> bool {
-    !matches!(e, qmap::error::QmapError::Table(_))
+/// Is a `qmap` fault one of the input (exit 2)? All are: each names a bad number,
+/// length, geometry, model, parameter or table (a table fault comes from the box, the
+/// samples or the bytes given).
+fn qmap_input(_: &qmap::error::QmapError) -> bool {
+    true
 }
 
 /// Is a `topo_graph` fault one of the input (exit 2)? All are: each names a bad
@@ -124,7 +125,7 @@ impl From<eval::error::EvalError> for CliError {
 }
 
 impl From<qmap::error::QmapError> for CliError {
-    /// Input faults exit 2, a broken table 1.
+    /// Input faults exit 2 (every `qmap` fault is one), others 1.
     fn from(e: qmap::error::QmapError) -> Self {
         if qmap_input(&e) {
             CliError::BadInput(e.to_string())

@@ -31,12 +31,9 @@ impl CommandError {
 }
 
 impl From<qmap::error::QmapError> for CommandError {
-    /// A `qmap` fault: bad input, except a broken composition table (internal).
+    /// A `qmap` fault: bad input (each names the number, view or parameter at fault).
     fn from(e: qmap::error::QmapError) -> Self {
-        match e {
-            qmap::error::QmapError::Table(_) => CommandError::Internal(e.to_string()),
-            other => CommandError::BadInput(other.to_string()),
-        }
+        CommandError::BadInput(e.to_string())
     }
 }
 
