@@ -74,10 +74,13 @@ pub(crate) fn check_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), P
         });
     }
     if v < lo || v > hi {
-        let want = if hi.is_infinite() {
-            format!("must be >= {lo}")
-        } else {
-            format!("must be in [{lo}, {hi}]")
+        // A tiny positive `lo` stands for "strictly positive".
+        let open = lo > 0.0 && lo <= 1e-6;
+        let want = match (open, hi.is_infinite()) {
+            (true, true) => "must be > 0".to_string(),
+            (true, false) => format!("must be in (0, {hi}]"),
+            (false, true) => format!("must be >= {lo}"),
+            (false, false) => format!("must be in [{lo}, {hi}]"),
         };
         return Err(PlannerError::invalid(field, format!("{v} {want}")));
     }
