@@ -13,7 +13,7 @@ pub enum PlannerError {
         field: String,
     },
     /// A parameter or input was out of its allowed range.
-    #[error("invalid parameter {field}: {reason}")]
+    #[error("invalid {field}: {reason}")]
     InvalidParam {
         /// Name of the offending field.
         field: String,
