@@ -3,6 +3,7 @@
 /// Everything that can go wrong in `eval`: an invalid or unreadable world, a bad
 /// parameter, or a failure reported by another qexplore crate.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum EvalError {
     /// A world failed validation; `field` names the offending part
     /// (for example `obstacles[2].polygon`).
@@ -34,12 +35,28 @@ pub enum EvalError {
         known: String,
     },
     /// A parameter (of the simulator, a run, a policy) is out of range.
-    #[error("invalid parameter {field}: {msg}")]
+    #[error("invalid parameter {field}: {reason}")]
     InvalidParam {
         /// The parameter's name.
         field: String,
         /// What is wrong with it.
-        msg: String,
+        reason: String,
+    },
+    /// A parameter that must be finite is NaN or infinite.
+    #[error("invalid parameter {field}: must be a finite number")]
+    NonFinite {
+        /// The field at fault.
+        field: String,
+    },
+    /// A fault of the qualitative map about one named input (`what`: an estimate, a
+    /// triplet).
+    #[error("{what}: {source}")]
+    QmapAt {
+        /// The input at fault.
+        what: String,
+        /// The fault.
+        #[source]
+        source: qmap::error::QmapError,
     },
     /// A failure inside another qexplore crate, with its message.
     #[error("{0}")]
@@ -95,10 +112,25 @@ impl EvalError {
     }
 
     /// Shorthand for [`EvalError::InvalidParam`].
-    pub fn param(field: impl Into<String>, msg: impl Into<String>) -> Self {
+    pub fn param(field: impl Into<String>, reason: impl Into<String>) -> Self {
         EvalError::InvalidParam {
             field: field.into(),
-            msg: msg.into(),
+            reason: reason.into(),
+        }
+    }
+}
+
+impl EvalError {
+    /// A `qmap` fault of a parameter struct nested at `prefix` as an [`EvalError`]: its
+    /// parameter faults become [`EvalError::InvalidParam`] / [`EvalError::NonFinite`]
+    /// naming `prefix.field`; other faults keep their source ([`EvalError::Qmap`]).
+    pub fn from_qmap_within(prefix: &str, e: qmap::error::QmapError) -> Self {
+        match e.within(prefix) {
+            qmap::error::QmapError::InvalidParam { field, reason } => {
+                EvalError::InvalidParam { field, reason }
+            }
+            qmap::error::QmapError::NonFinite { field } => EvalError::NonFinite { field },
+            other => EvalError::Qmap(other),
         }
     }
 }

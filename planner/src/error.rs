@@ -4,16 +4,17 @@ use thiserror::Error;
 
 /// Every way a planner call can fail. Messages name the offending field or id.
 #[derive(Debug, Error, Clone, PartialEq)]
+#[non_exhaustive]
 pub enum PlannerError {
     /// An input number was NaN or infinite.
     #[error("{field} is not a finite number")]
-    NotFinite {
+    NonFinite {
         /// Name of the offending field.
         field: String,
     },
     /// A parameter or input was out of its allowed range.
     #[error("invalid {field}: {reason}")]
-    Invalid {
+    InvalidParam {
         /// Name of the offending field.
         field: String,
         /// Why it is invalid.
@@ -46,9 +47,9 @@ pub enum PlannerError {
 }
 
 impl PlannerError {
-    /// Shorthand for [`PlannerError::Invalid`].
+    /// Shorthand for [`PlannerError::InvalidParam`].
     pub fn invalid(field: impl Into<String>, reason: impl Into<String>) -> Self {
-        PlannerError::Invalid {
+        PlannerError::InvalidParam {
             field: field.into(),
             reason: reason.into(),
         }
@@ -58,7 +59,7 @@ impl PlannerError {
 /// Check that every value is finite, naming `field` otherwise.
 pub(crate) fn check_finite(field: &str, values: &[f64]) -> Result<(), PlannerError> {
     if let Some(i) = values.iter().position(|v| !v.is_finite()) {
-        return Err(PlannerError::NotFinite {
+        return Err(PlannerError::NonFinite {
             field: format!("{field}[{i}]"),
         });
     }
@@ -68,15 +69,18 @@ pub(crate) fn check_finite(field: &str, values: &[f64]) -> Result<(), PlannerErr
 /// Check that `v` is finite and in `[lo, hi]` (`hi` may be infinite), naming `field`.
 pub(crate) fn check_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), PlannerError> {
     if !v.is_finite() {
-        return Err(PlannerError::NotFinite {
+        return Err(PlannerError::NonFinite {
             field: field.to_string(),
         });
     }
     if v < lo || v > hi {
-        let want = if hi.is_infinite() {
-            format!("must be >= {lo}")
-        } else {
-            format!("must be in [{lo}, {hi}]")
+        // A tiny positive `lo` stands for "strictly positive".
+        let open = lo > 0.0 && lo <= 1e-6;
+        let want = match (open, hi.is_infinite()) {
+            (true, true) => "must be > 0".to_string(),
+            (true, false) => format!("must be in (0, {hi}]"),
+            (false, true) => format!("must be >= {lo}"),
+            (false, false) => format!("must be in [{lo}, {hi}]"),
         };
         return Err(PlannerError::invalid(field, format!("{v} {want}")));
     }
@@ -86,7 +90,7 @@ pub(crate) fn check_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), P
 /// Check that `v` is finite and strictly positive, naming `field`.
 pub(crate) fn check_positive(field: &str, v: f64) -> Result<(), PlannerError> {
     if !v.is_finite() {
-        return Err(PlannerError::NotFinite {
+        return Err(PlannerError::NonFinite {
             field: field.to_string(),
         });
     }
@@ -111,13 +115,37 @@ pub(crate) fn check_count(field: &str, v: usize, lo: usize, hi: usize) -> Result
 /// structs name their field relative to the outer struct); other errors pass unchanged.
 pub(crate) fn within(prefix: &str, e: PlannerError) -> PlannerError {
     match e {
-        PlannerError::Invalid { field, reason } => PlannerError::Invalid {
+        PlannerError::InvalidParam { field, reason } => PlannerError::InvalidParam {
             field: format!("{prefix}.{field}"),
             reason,
         },
-        PlannerError::NotFinite { field } => PlannerError::NotFinite {
+        PlannerError::NonFinite { field } => PlannerError::NonFinite {
             field: format!("{prefix}.{field}"),
         },
         other => other,
+    }
+}
+
+/// A parameter error of a nested `topo_graph` struct as a planner error naming the field
+/// `prefix.field`; other faults are kept as their source ([`PlannerError::Topo`]).
+pub(crate) fn topo_within(prefix: &str, e: topo_graph::TopoError) -> PlannerError {
+    match e.within(prefix) {
+        topo_graph::TopoError::InvalidParam { field, reason } => {
+            PlannerError::InvalidParam { field, reason }
+        }
+        topo_graph::TopoError::NonFinite { field } => PlannerError::NonFinite { field },
+        other => PlannerError::Topo(other),
+    }
+}
+
+/// A parameter error of a nested `qmap` struct as a planner error naming the field
+/// `prefix.field`; other faults are kept as their source ([`PlannerError::Qmap`]).
+pub(crate) fn qmap_within(prefix: &str, e: qmap::error::QmapError) -> PlannerError {
+    match e.within(prefix) {
+        qmap::error::QmapError::InvalidParam { field, reason } => {
+            PlannerError::InvalidParam { field, reason }
+        }
+        qmap::error::QmapError::NonFinite { field } => PlannerError::NonFinite { field },
+        other => PlannerError::Qmap(other),
     }
 }

@@ -38,7 +38,7 @@ use topo_graph::{DiscChecker, ObstacleSet, Point};
 
 /// Weights and switches of the decision.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct NbvParams {
     /// Candidate generation.
     pub candidates: CandidateParams,
@@ -115,7 +115,7 @@ impl NbvParams {
     /// ≤ 100 000 and ≥ 1 when `grow_rounds` > 0. O(R) for R candidate rings.
     ///
     /// # Errors
-    /// [`PlannerError::Invalid`] / [`PlannerError::NotFinite`] naming the first bad field.
+    /// [`PlannerError::InvalidParam`] / [`PlannerError::NonFinite`] naming the first bad field.
     pub fn validate(&self) -> Result<(), PlannerError> {
         self.candidates
             .validate()
@@ -134,12 +134,9 @@ impl NbvParams {
         check_count("collision_top", self.collision_top, 1, 100_000)?;
         check_range("path_step", self.path_step, 0.01, f64::INFINITY)?;
         check_count("report_top", self.report_top, 1, usize::MAX)?;
-        self.prm.validate().map_err(|e| match e {
-            topo_graph::TopoError::InvalidParameter { name, reason } => {
-                PlannerError::invalid(format!("prm.{name}"), reason)
-            }
-            other => PlannerError::invalid("prm", other.to_string()),
-        })?;
+        self.prm
+            .validate()
+            .map_err(|e| crate::error::topo_within("prm", e))?;
         check_range(
             "min_reachable_fraction",
             self.min_reachable_fraction,
@@ -477,9 +474,8 @@ mod tests {
 
     fn field_of(r: Result<(), PlannerError>) -> String {
         match r {
-            Err(PlannerError::Invalid { field, .. }) | Err(PlannerError::NotFinite { field }) => {
-                field
-            }
+            Err(PlannerError::InvalidParam { field, .. })
+            | Err(PlannerError::NonFinite { field }) => field,
             other => panic!("expected a parameter error, got {other:?}"),
         }
     }

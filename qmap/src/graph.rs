@@ -55,7 +55,7 @@ pub type TripletId = [u32; 3];
 
 /// Options of a [`TripletGraph`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct GraphParams {
     /// Add every composition factor among present nodes automatically. Default true.
     pub auto_factors: bool,
@@ -101,6 +101,7 @@ pub enum GNode {
 /// Which propagation method to run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "method", rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum Method {
     /// Exact marginals ([`crate::propagate::exact`]).
     Exact(ExactParams),

@@ -72,6 +72,7 @@ use crate::refine::{PosePrior, RefineParams, refine_triplet, refine_triplet_pose
 /// Where a triplet's estimate came from.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum Source {
     /// Estimated from the robot's own views of the three landmarks.
     Observed,
@@ -92,7 +93,7 @@ pub struct Estimate {
 
 /// Parameters of the qualitative map.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct QualMapParams {
     /// Single-triplet chain method used live when `refine` is off (or refuses, with
     /// `chain_fallback`).
@@ -239,12 +240,22 @@ impl QualMapParams {
         }
         let mut est_params = EstimatorParams::default();
         est_params.fast.sigma_scale = self.fast_sigma_scale;
-        est_params
-            .validate()
-            .map_err(|e| QmapError::param("qualmap.fast_sigma_scale", e.to_string()))?;
-        self.refine_params
-            .validate()
-            .map_err(|e| QmapError::param("qualmap.refine_params", e.to_string()))?;
+        est_params.validate().map_err(|e| match e {
+            QmapError::InvalidParam { reason, .. } => {
+                QmapError::param("qualmap.fast_sigma_scale", reason)
+            }
+            other => other,
+        })?;
+        self.refine_params.validate().map_err(|e| match e {
+            QmapError::InvalidParam { field, reason } => QmapError::param(
+                format!(
+                    "qualmap.refine_params.{}",
+                    field.strip_prefix("refine.").unwrap_or(&field)
+                ),
+                reason,
+            ),
+            other => other,
+        })?;
         Ok(est_params)
     }
 }

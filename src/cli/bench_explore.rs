@@ -62,6 +62,10 @@ pub struct Args {
     /// Output directory of the table and the plot.
     #[arg(long, default_value = "qexplore-out/bench")]
     pub out: PathBuf,
+    /// Print the full parameters as JSON (the defaults, with `--params` applied when
+    /// given) and exit: the file to copy and edit for `--params`.
+    #[arg(long)]
+    pub print_params: bool,
 }
 
 #[derive(Serialize)]
@@ -184,6 +188,9 @@ fn group_of(world: &str) -> String {
 
 /// Run the subcommand.
 pub fn run(args: Args) -> CliResult {
+    if args.print_params {
+        return super::explore::print_params(args.params.as_deref());
+    }
     let mut worlds: Vec<World> = match &args.worlds {
         None if args.generated.is_some() || args.world.world.is_some() => Vec::new(),
         None => World::builtin_names()
@@ -225,6 +232,8 @@ pub fn run(args: Args) -> CliResult {
         }
         params.core.max_steps = Some(m);
     }
+    // The overrides are checked too, before anything is written.
+    params.validate()?;
     prepare_out_dir(&args.out)?;
     let seeds: Vec<u64> = (0..args.seeds).collect();
     let started = Instant::now();

@@ -48,6 +48,10 @@ pub struct Args {
     /// Known obstacle map: `surfaces` (scan segments) or `tfg` (topological feature graph).
     #[arg(long, default_value = "surfaces")]
     pub map: String,
+    /// Print the full parameters as JSON (the defaults, with `--params` applied when
+    /// given) and exit: the file to copy and edit for `--params`.
+    #[arg(long)]
+    pub print_params: bool,
 }
 
 /// Load a world given on the command line (exit 2 with the fault named).
@@ -70,6 +74,15 @@ pub fn load_params(path: Option<&Path>) -> Result<ExploreParams, CliError> {
         .validate()
         .map_err(|e| CliError::bad(format!("--params {}: {e}", p.display())))?;
     Ok(params)
+}
+
+/// `--print-params`: the full parameters (defaults, or `--params FILE` validated and
+/// applied) as pretty JSON on stdout.
+pub fn print_params(path: Option<&Path>) -> CliResult {
+    let params = load_params(path)?;
+    let text = serde_json::to_string_pretty(&params).map_err(|e| CliError::Internal(e.into()))?;
+    println!("{text}");
+    Ok(())
 }
 
 /// Parse a policy name (exit 2 when unknown).
@@ -216,6 +229,9 @@ pub fn robot_raster(map: &RobotMap) -> Result<OccupancyRaster, CliError> {
 
 /// Run the subcommand.
 pub fn run(args: Args) -> CliResult {
+    if args.print_params {
+        return print_params(args.params.as_deref());
+    }
     let world = args.world.load()?;
     let policy = parse_policy(&args.policy)?;
     let mut params = load_params(args.params.as_deref())?;
@@ -238,6 +254,8 @@ pub fn run(args: Args) -> CliResult {
             )));
         }
     };
+    // The overrides are checked too, before anything is written.
+    params.validate()?;
     prepare_out_dir(&args.out)?;
 
     let bar = if std::io::stderr().is_terminal() {
@@ -267,7 +285,7 @@ pub fn run(args: Args) -> CliResult {
         &mut on_progress,
     );
     bar.finish_and_clear();
-    let (mut rec, robot_map) = result.map_err(|e| CliError::Internal(anyhow::anyhow!("{e}")))?;
+    let (mut rec, robot_map) = result?;
     rec.elapsed_ms = started.elapsed().as_secs_f64() * 1000.0;
 
     let (svg, png) = render_maps(&world, &rec, &args.out)?;

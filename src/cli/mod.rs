@@ -25,6 +25,7 @@ pub mod worlds;
 
 /// A command's failure, carrying the exit status the contract gives it.
 #[derive(Debug)]
+#[non_exhaustive]
 pub enum CliError {
     /// Bad input: malformed JSON, non-finite numbers, wrong lengths, unknown ids,
     /// missing files, invalid worlds or options. Exit status 2.
@@ -65,6 +66,71 @@ impl From<qexplore::commands::CommandError> for CliError {
         match e {
             qexplore::commands::CommandError::BadInput(m) => CliError::BadInput(m),
             qexplore::commands::CommandError::Internal(m) => CliError::Internal(anyhow::anyhow!(m)),
+            other => CliError::Internal(other.into()),
+        }
+    }
+}
+
+/// Is a `qmap` fault one of the input (exit 2)? All are: each names a bad number,
+/// length, geometry, model, parameter or table (a table fault comes from the box, the
+/// samples or the bytes given).
+fn qmap_input(_: &qmap::error::QmapError) -> bool {
+    true
+}
+
+/// Is a `topo_graph` fault one of the input (exit 2)? All are: each names a bad
+/// geometry, parameter, query or id.
+fn topo_input(_: &topo_graph::TopoError) -> bool {
+    true
+}
+
+/// Is a planner fault one of the input (exit 2)? Bad numbers, parameters and ids are,
+/// and so are the faults of the layers below that are; a solver failure is internal.
+fn planner_input(e: &planner::PlannerError) -> bool {
+    use planner::PlannerError as P;
+    match e {
+        P::NonFinite { .. } | P::InvalidParam { .. } | P::UnknownLandmark(_) => true,
+        P::Topo(t) => topo_input(t),
+        P::Qmap(q) => qmap_input(q),
+        _ => false,
+    }
+}
+
+impl From<eval::error::EvalError> for CliError {
+    /// Input faults (a bad world, file, line or parameter, and the input faults of the
+    /// crates below) exit 2; everything else, 1.
+    fn from(e: eval::error::EvalError) -> Self {
+        use eval::error::EvalError as E;
+        let input = match &e {
+            E::InvalidWorld { .. }
+            | E::Parse(_)
+            | E::Io { .. }
+            | E::UnknownWorld { .. }
+            | E::InvalidParam { .. }
+            | E::NonFinite { .. }
+            | E::File { .. }
+            | E::Line { .. } => true,
+            E::QmapAt { source, .. } => qmap_input(source),
+            E::Planner(p) => planner_input(p),
+            E::Qmap(q) => qmap_input(q),
+            E::Topo(t) => topo_input(t),
+            _ => false,
+        };
+        if input {
+            CliError::BadInput(e.to_string())
+        } else {
+            CliError::Internal(e.into())
+        }
+    }
+}
+
+impl From<qmap::error::QmapError> for CliError {
+    /// Input faults exit 2 (every `qmap` fault is one), others 1.
+    fn from(e: qmap::error::QmapError) -> Self {
+        if qmap_input(&e) {
+            CliError::BadInput(e.to_string())
+        } else {
+            CliError::Internal(e.into())
         }
     }
 }
@@ -99,9 +165,10 @@ pub fn read_file(path: &Path) -> Result<String, CliError> {
         .map_err(|e| CliError::bad(format!("cannot read {}: {e}", path.display())))
 }
 
-/// Parse JSON text into `T`, naming the source and serde's line/column on failure (exit 2).
+/// Parse JSON text into `T`, naming the source and the full path of the faulty field (or
+/// serde's line/column for malformed JSON) on failure (exit 2).
 pub fn parse_json<T: serde::de::DeserializeOwned>(text: &str, source: &str) -> Result<T, CliError> {
-    serde_json::from_str(text).map_err(|e| CliError::bad(format!("{source}: {e}")))
+    eval::params::from_json_str(text).map_err(|e| CliError::bad(format!("{source}: {e}")))
 }
 
 /// Check that every number is finite, naming `field` if not (exit 2).

@@ -13,6 +13,7 @@ pub mod triplet;
 /// Why a command failed: bad input (the command-line tool exits with status 2) or an
 /// internal fault (status 1). The message names the field at fault.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum CommandError {
     /// Bad input: non-finite numbers, wrong lengths, degenerate triplets, bad options.
     #[error("{0}")]
@@ -26,6 +27,13 @@ impl CommandError {
     /// Shorthand for [`CommandError::BadInput`].
     pub fn bad(msg: impl Into<String>) -> Self {
         CommandError::BadInput(msg.into())
+    }
+}
+
+impl From<qmap::error::QmapError> for CommandError {
+    /// A `qmap` fault: bad input (each names the number, view or parameter at fault).
+    fn from(e: qmap::error::QmapError) -> Self {
+        CommandError::BadInput(e.to_string())
     }
 }
 

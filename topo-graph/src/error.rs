@@ -4,6 +4,7 @@ use thiserror::Error;
 
 /// Everything that can go wrong in `topo-graph`. Each variant names the fault.
 #[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
 pub enum TopoError {
     /// A number that must be finite was NaN or infinite.
     #[error("{field} is not a finite number")]
@@ -37,10 +38,10 @@ pub enum TopoError {
         reason: String,
     },
     /// A parameter outside its admissible range.
-    #[error("invalid parameter {name}: {reason}")]
-    InvalidParameter {
+    #[error("invalid parameter {field}: {reason}")]
+    InvalidParam {
         /// The parameter's name.
-        name: String,
+        field: String,
         /// What is wrong with it.
         reason: String,
     },
@@ -90,11 +91,43 @@ impl TopoError {
         }
     }
 
-    /// Shorthand for [`TopoError::InvalidParameter`].
-    pub(crate) fn param(name: impl Into<String>, reason: impl Into<String>) -> Self {
-        TopoError::InvalidParameter {
-            name: name.into(),
+    /// Shorthand for [`TopoError::InvalidParam`].
+    pub(crate) fn param(field: impl Into<String>, reason: impl Into<String>) -> Self {
+        TopoError::InvalidParam {
+            field: field.into(),
             reason: reason.into(),
         }
     }
+}
+
+impl TopoError {
+    /// The same error with its field named relative to an outer struct: `prefix.field`
+    /// for [`TopoError::InvalidParam`] and [`TopoError::NonFinite`] (a nested parameter
+    /// struct names its fields relative to itself); other errors pass unchanged.
+    pub fn within(self, prefix: &str) -> Self {
+        match self {
+            TopoError::InvalidParam { field, reason } => TopoError::InvalidParam {
+                field: format!("{prefix}.{field}"),
+                reason,
+            },
+            TopoError::NonFinite { field } => TopoError::NonFinite {
+                field: format!("{prefix}.{field}"),
+            },
+            other => other,
+        }
+    }
+}
+
+/// Check that `v` is finite and in `[lo, hi]`, naming `field`.
+pub(crate) fn check_range(field: &str, v: f64, lo: f64, hi: f64) -> Result<(), TopoError> {
+    if !v.is_finite() {
+        return Err(TopoError::non_finite(field));
+    }
+    if v < lo || v > hi {
+        return Err(TopoError::param(
+            field,
+            format!("{v} is not in [{lo}, {hi}]"),
+        ));
+    }
+    Ok(())
 }

@@ -45,9 +45,12 @@ use crate::collision::{Point, ValidityChecker};
 use crate::error::TopoError;
 use crate::path::{Item, Path, polyline_length};
 
-/// How new roadmap nodes are connected to their neighbours.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+/// How new roadmap nodes are connected to their neighbours. As JSON:
+/// `{"rule": "k_nearest", "k": 10}`, `{"rule": "k_prm_star"}`, `{"rule": "radius_prm_star"}`;
+/// any other key is refused (serde's internally tagged unit variants would ignore it).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(tag = "rule", rename_all = "snake_case")]
+#[non_exhaustive]
 pub enum Connection {
     /// A fixed number of nearest neighbours.
     KNearest {
@@ -60,9 +63,33 @@ pub enum Connection {
     RadiusPrmStar,
 }
 
+impl<'de> Deserialize<'de> for Connection {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Doc {
+            rule: String,
+            k: Option<usize>,
+        }
+        const RULES: &[&str] = &["k_nearest", "k_prm_star", "radius_prm_star"];
+        let doc = Doc::deserialize(d)?;
+        match (doc.rule.as_str(), doc.k) {
+            ("k_nearest", Some(k)) => Ok(Connection::KNearest { k }),
+            ("k_nearest", None) => Err(D::Error::missing_field("k")),
+            ("k_prm_star", None) => Ok(Connection::KPrmStar),
+            ("radius_prm_star", None) => Ok(Connection::RadiusPrmStar),
+            ("k_prm_star" | "radius_prm_star", Some(_)) => {
+                Err(D::Error::unknown_field("k", &["rule"]))
+            }
+            (other, _) => Err(D::Error::unknown_variant(other, RULES)),
+        }
+    }
+}
+
 /// Parameters of the roadmap and of its queries.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PrmParams {
     /// Number of valid samples in the roadmap.
     pub samples: usize,
@@ -117,7 +144,7 @@ impl PrmParams {
     /// [`Connection::KNearest`]) in 1..=10 000. O(1).
     ///
     /// # Errors
-    /// [`TopoError::InvalidParameter`] naming the first field out of range.
+    /// [`TopoError::InvalidParam`] naming the first field out of range.
     pub fn validate(&self) -> Result<(), TopoError> {
         let counts = [
             ("samples", self.samples, 1, 1_000_000),
@@ -381,7 +408,7 @@ impl Prm {
     ///
     /// # Errors
     /// [`TopoError::InvalidBounds`]/[`TopoError::NonFinite`] for a bad region,
-    /// [`TopoError::InvalidParameter`] for bad parameters.
+    /// [`TopoError::InvalidParam`] for bad parameters.
     pub fn build<C: ValidityChecker + ?Sized>(
         checker: &C,
         min: Point,
@@ -1252,8 +1279,8 @@ mod tests {
     fn params_validate_names_the_field() {
         assert!(PrmParams::default().validate().is_ok());
         let name_of = |q: PrmParams| match q.validate() {
-            Err(TopoError::InvalidParameter { name, .. }) => name,
-            other => panic!("expected InvalidParameter, got {other:?}"),
+            Err(TopoError::InvalidParam { field: name, .. }) => name,
+            other => panic!("expected InvalidParam, got {other:?}"),
         };
         let d = PrmParams::default;
         assert_eq!(name_of(PrmParams { samples: 0, ..d() }), "samples");
@@ -1308,7 +1335,7 @@ mod tests {
         };
         assert!(matches!(
             Prm::build(&c, p(0.0, 0.0), p(10.0, 6.0), bad),
-            Err(TopoError::InvalidParameter { .. })
+            Err(TopoError::InvalidParam { .. })
         ));
     }
 }

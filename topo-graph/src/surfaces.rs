@@ -33,7 +33,7 @@ pub struct SurfaceEdge {
 
 /// Parameters of the surface extraction.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SurfaceParams {
     /// Largest distance between consecutive hit points of one surface (m).
     pub max_gap: f64,
@@ -62,6 +62,38 @@ impl Default for SurfaceParams {
             carve_min_angle: 0.35,
             carve_misses: 2,
         }
+    }
+}
+
+impl SurfaceParams {
+    /// Check every field's range: `max_gap` in (0, 100] m (at least 1 mm); `tolerance`
+    /// in [0.001, 10] m (a smaller Douglas–Peucker tolerance keeps every hit point as
+    /// its own segment and the map grows without bound); `merge_distance`,
+    /// `carve_margin` in [0, 100] m; `max_range` in [0.01, 10 000] m; `carve_min_angle`
+    /// in [0, π/2]; `carve_misses` ≤ 1000. O(1).
+    ///
+    /// # Errors
+    /// [`TopoError::InvalidParam`] / [`TopoError::NonFinite`] naming the first bad field.
+    pub fn validate(&self) -> Result<(), TopoError> {
+        use crate::error::check_range;
+        check_range("max_gap", self.max_gap, 1e-3, 100.0)?;
+        check_range("tolerance", self.tolerance, 1e-3, 10.0)?;
+        check_range("merge_distance", self.merge_distance, 0.0, 100.0)?;
+        check_range("max_range", self.max_range, 0.01, 1e4)?;
+        check_range("carve_margin", self.carve_margin, 0.0, 100.0)?;
+        check_range(
+            "carve_min_angle",
+            self.carve_min_angle,
+            0.0,
+            std::f64::consts::FRAC_PI_2,
+        )?;
+        if self.carve_misses > 1000 {
+            return Err(TopoError::param(
+                "carve_misses",
+                format!("{} is not in 0..=1000", self.carve_misses),
+            ));
+        }
+        Ok(())
     }
 }
 
@@ -303,6 +335,7 @@ impl SurfaceMap {
 /// topological feature graph of `topo_graph::tfg` (surfaces merged across scans, shared
 /// corner vertices). Both take the same scans at the pose estimate.
 #[derive(Debug, Clone)]
+#[non_exhaustive]
 pub enum KnownMap {
     /// Scan segments kept when new ([`SurfaceMap`]).
     Surfaces(SurfaceMap),

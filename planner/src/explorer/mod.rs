@@ -93,7 +93,7 @@ use crate::pursuit::{PurePursuit, PursuitParams, PursuitStatus};
 
 /// The robot's body and limits.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct RobotModel {
     /// Disc radius (m).
     pub radius: f64,
@@ -115,7 +115,7 @@ impl Default for RobotModel {
 
 /// The landmark camera as the core models it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SensorModel {
     /// Field of view (rad, 2π = omnidirectional).
     pub fov: f64,
@@ -164,7 +164,7 @@ impl Default for ExplorerSetup {
 
 /// Parameters of the core.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ExplorerParams {
     /// Budget of planning decisions; `None` derives it from the map's area
     /// ([`ExplorerParams::budget`]).
@@ -337,14 +337,14 @@ impl ExplorerParams {
     /// `nbv.<field>`, `prm.<field>`, `pursuit.<field>`).
     ///
     /// # Errors
-    /// [`PlannerError::Invalid`] / [`PlannerError::NotFinite`] naming the first bad field.
+    /// [`PlannerError::InvalidParam`] / [`PlannerError::NonFinite`] naming the first bad field.
     pub fn validate(&self) -> Result<(), PlannerError> {
         use crate::error::{check_count, check_range, within};
-        if self.max_steps == Some(0) {
-            return Err(PlannerError::invalid("max_steps", "must be at least 1"));
+        if let Some(n) = self.max_steps {
+            check_count("max_steps", n, 1, 1_000_000)?;
         }
-        if self.max_ticks == Some(0) {
-            return Err(PlannerError::invalid("max_ticks", "must be at least 1"));
+        if let Some(n) = self.max_ticks {
+            check_count("max_ticks", n, 1, 1_000_000_000)?;
         }
         check_count("scan_every", self.scan_every, 1, 10_000)?;
         check_count("escape_ticks", self.escape_ticks, 0, 10_000)?;
@@ -358,42 +358,102 @@ impl ExplorerParams {
             ("replan_period", self.replan_period),
             ("stuck_time", self.stuck_time),
             ("progress_timeout", self.progress_timeout),
-            ("escape_distance", self.escape_distance),
-            ("escape_speed", self.escape_speed),
             ("goal_tolerance", self.goal_tolerance),
         ] {
             check_range(f, v, 1e-9, f64::INFINITY)?;
         }
+        check_range("escape_distance", self.escape_distance, 1e-9, 100.0)?;
+        check_range("escape_speed", self.escape_speed, 1e-9, 100.0)?;
         check_range("coverage_cell", self.coverage_cell, 0.01, 10.0)?;
         check_range("reach_cell", self.reach_cell, 0.02, 1.0)?;
+        // Lengths are bounded (100 m) as well: grid and search loops scale with them.
         for (f, v) in [
             ("inflation", self.inflation),
             ("safety_margin", self.safety_margin),
             ("safety_lookahead", self.safety_lookahead),
-            ("landmark_radius", self.landmark_radius),
             ("stuck_distance", self.stuck_distance),
             ("failed_goal_radius", self.failed_goal_radius),
             ("frontier_search", self.frontier_search),
             ("reach_margin", self.reach_margin),
-            ("nbv_min_gain", self.nbv_min_gain),
         ] {
-            check_range(f, v, 0.0, f64::INFINITY)?;
+            check_range(f, v, 0.0, 100.0)?;
         }
+        check_range("landmark_radius", self.landmark_radius, 1e-3, 100.0)?;
+        check_range("nbv_min_gain", self.nbv_min_gain, 0.0, f64::INFINITY)?;
         self.qualmap.validate()?;
         self.nbv.validate().map_err(|e| within("nbv", e))?;
-        self.prm.validate().map_err(|e| match e {
-            topo_graph::TopoError::InvalidParameter { name, reason } => {
-                PlannerError::invalid(format!("prm.{name}"), reason)
-            }
-            other => PlannerError::from(other),
-        })?;
+        self.prm
+            .validate()
+            .map_err(|e| crate::error::topo_within("prm", e))?;
         self.pursuit.validate().map_err(|e| within("pursuit", e))?;
-        self.scan_match.validate().map_err(|e| match e {
-            topo_graph::TopoError::InvalidParameter { name, reason } => {
-                PlannerError::invalid(format!("scan_match.{name}"), reason)
+        self.scan_match
+            .validate()
+            .map_err(|e| crate::error::topo_within("scan_match", e))?;
+        self.surfaces
+            .validate()
+            .map_err(|e| crate::error::topo_within("surfaces", e))?;
+        self.belief.validate().map_err(|e| within("belief", e))?;
+        // Fields of the nested structs that the core sets itself: a value given for them
+        // would be silently replaced, so only their defaults are accepted.
+        let nbv = NbvParams::default();
+        let pursuit = PursuitParams::default();
+        let qualmap = QualMapParams::default();
+        let from_sensor = self.qualmap.noise_from_sensor;
+        let derived: [(&str, bool, &str); 9] = [
+            (
+                "nbv.prm",
+                self.nbv.prm == nbv.prm,
+                "the core's roadmap is `prm`",
+            ),
+            (
+                "nbv.robot_radius",
+                self.nbv.robot_radius == nbv.robot_radius,
+                "the core uses the robot's radius",
+            ),
+            (
+                "nbv.report_top",
+                self.nbv.report_top == nbv.report_top,
+                "the core scores every candidate",
+            ),
+            (
+                "prm.seed",
+                self.prm.seed == PrmParams::default().seed,
+                "the core seeds the roadmap with the run's seed",
+            ),
+            (
+                "pursuit.max_speed",
+                self.pursuit.max_speed == pursuit.max_speed,
+                "the core takes it from the robot model",
+            ),
+            (
+                "pursuit.max_yaw_rate",
+                self.pursuit.max_yaw_rate == pursuit.max_yaw_rate,
+                "the core takes it from the robot model",
+            ),
+            (
+                "belief.sensor",
+                self.belief.sensor == crate::belief::SensorNoise::default(),
+                "the core takes it from the sensor model",
+            ),
+            (
+                "qualmap.azimuth_noise_deg",
+                !from_sensor || self.qualmap.azimuth_noise_deg == qualmap.azimuth_noise_deg,
+                "qualmap.noise_from_sensor is on: the sensor's noise is used",
+            ),
+            (
+                "qualmap.range_noise_m",
+                !from_sensor || self.qualmap.range_noise_m == qualmap.range_noise_m,
+                "qualmap.noise_from_sensor is on: the sensor's noise is used",
+            ),
+        ];
+        for (field, default, why) in derived {
+            if !default {
+                return Err(PlannerError::invalid(
+                    field,
+                    format!("is not read ({why}); leave it out of the parameters"),
+                ));
             }
-            other => PlannerError::from(other),
-        })?;
+        }
         Ok(())
     }
 }
@@ -526,6 +586,7 @@ impl std::fmt::Display for ReplanReason {
 
 /// How the robot moved since the last cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
+#[non_exhaustive]
 pub enum Motion {
     /// Nothing to report (the first cycle, or a host without odometry this cycle).
     None,
@@ -752,7 +813,7 @@ impl Explorer {
     /// random draw (roadmap, estimators, policy).
     ///
     /// # Errors
-    /// [`PlannerError::Invalid`] / [`PlannerError::NotFinite`] naming a bad parameter or
+    /// [`PlannerError::InvalidParam`] / [`PlannerError::NonFinite`] naming a bad parameter or
     /// setup field.
     pub fn new(
         setup: ExplorerSetup,
@@ -970,7 +1031,7 @@ impl Explorer {
     /// `O(EKF update + scan + decision)`.
     ///
     /// # Errors
-    /// [`PlannerError::NotFinite`] / [`PlannerError::Invalid`] naming a bad input field;
+    /// [`PlannerError::NonFinite`] / [`PlannerError::InvalidParam`] naming a bad input field;
     /// faults of the layers below.
     pub fn step_observed(
         &mut self,
@@ -988,6 +1049,13 @@ impl Explorer {
         let mut replanned = None;
         if self.stop_requested {
             return self.finish(StopReason::HostRequest, observer);
+        }
+        // The cycle budget is checked at decisions; a hard bound of twice the budget (at
+        // least budget + 1000) ends a run that never decides again (a vanishing `dt`:
+        // neither time nor the robot advances, so no re-plan trigger fires).
+        let (_, max_ticks) = self.budget;
+        if self.cycles >= max_ticks.saturating_add(max_ticks.max(1000)) {
+            return self.finish(StopReason::CycleBudget { cycles: max_ticks }, observer);
         }
         // Check the current goal.
         let mut need: Option<ReplanReason> = self.pending.take();
@@ -1124,7 +1192,7 @@ impl Explorer {
         }
         for (i, o) in input.observations.iter().enumerate() {
             if !o.bearing.is_finite() {
-                return Err(PlannerError::NotFinite {
+                return Err(PlannerError::NonFinite {
                     field: format!("observations[{i}].bearing"),
                 });
             }

@@ -205,11 +205,11 @@ impl Noise {
             ("heading noise", self.heading),
         ] {
             if !v.is_finite() {
-                return Err(QmapError::NonFinite { what: name.into() });
+                return Err(QmapError::NonFinite { field: name.into() });
             }
             if v < 0.0 {
                 return Err(QmapError::InvalidParam {
-                    name: name.into(),
+                    field: name.into(),
                     reason: format!("must be >= 0, got {v}"),
                 });
             }
@@ -221,6 +221,7 @@ impl Noise {
 /// Estimation method (see the module docs).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[non_exhaustive]
 pub enum Method {
     /// Sample-based with the motion model.
     Full,
@@ -252,7 +253,7 @@ impl std::str::FromStr for Method {
             "fast" => Ok(Method::Fast),
             "baseline" => Ok(Method::Baseline),
             _ => Err(QmapError::InvalidParam {
-                name: "method".into(),
+                field: "method".into(),
                 reason: format!("`{s}` is not one of full, fast, baseline"),
             }),
         }
@@ -448,7 +449,7 @@ impl Core {
         for (name, x) in [("a", v.a), ("b", v.b), ("c", v.c)] {
             if !x.is_finite() {
                 return Err(QmapError::NonFinite {
-                    what: format!("view {idx} azimuth {name}"),
+                    field: format!("view {idx} azimuth {name}"),
                 });
             }
         }
@@ -456,7 +457,7 @@ impl Core {
             && !h.is_finite()
         {
             return Err(QmapError::NonFinite {
-                what: format!("view {idx} heading"),
+                field: format!("view {idx} heading"),
             });
         }
         if idx >= MAX_VIEWS {
@@ -595,7 +596,7 @@ impl TripletEstimator {
         }
         if !heading.is_finite() {
             return Err(QmapError::NonFinite {
-                what: format!("view {} heading", n - 1),
+                field: format!("view {} heading", n - 1),
             });
         }
         self.views[n - 1].heading = Some(heading);
@@ -619,7 +620,7 @@ impl TripletEstimator {
         for (name, x) in [("a", v.a), ("b", v.b), ("c", v.c)] {
             if !x.is_finite() {
                 return Err(QmapError::NonFinite {
-                    what: format!("view {idx} azimuth {name}"),
+                    field: format!("view {idx} azimuth {name}"),
                 });
             }
         }
@@ -627,7 +628,7 @@ impl TripletEstimator {
             && !h.is_finite()
         {
             return Err(QmapError::NonFinite {
-                what: format!("view {idx} heading"),
+                field: format!("view {idx} heading"),
             });
         }
         if idx >= MAX_VIEWS {
@@ -797,7 +798,7 @@ pub fn simulate_views<R: Rng + ?Sized>(
     let frame = Frame::new(a, b)?;
     if !c[0].is_finite() || !c[1].is_finite() {
         return Err(QmapError::NonFinite {
-            what: "landmark C".into(),
+            field: "landmark C".into(),
         });
     }
     let tol = 1e-12 * frame.baseline();
@@ -814,7 +815,7 @@ pub fn simulate_views<R: Rng + ?Sized>(
     for (i, p) in poses.iter().enumerate() {
         if p.iter().any(|v| !v.is_finite()) {
             return Err(QmapError::NonFinite {
-                what: format!("camera pose {i}"),
+                field: format!("camera pose {i}"),
             });
         }
         let q = [p[0], p[1]];
