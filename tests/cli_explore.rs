@@ -339,7 +339,8 @@ fn bench_explore_small_run_writes_table_and_plot() {
         vec![
             "bench_explore.json",
             "bench_explore.md",
-            "bench_explore.svg"
+            "bench_explore.svg",
+            "bench_reliability.svg"
         ]
     );
 }

@@ -949,7 +949,7 @@ pub fn score_row(items: &[(Dist, State)], failures: usize) -> ScoreRow {
         .map(|(d, g)| qmap::metrics::scores(d, *g))
         .collect();
     let q = |f: &dyn Fn(&qmap::metrics::Scores) -> f64| {
-        qmap::estimate::quartiles(&s.iter().map(f).collect::<Vec<_>>())
+        qmap::triplet_bench::quartiles(&s.iter().map(f).collect::<Vec<_>>())
     };
     let n = items.len().max(1) as f64;
     ScoreRow {

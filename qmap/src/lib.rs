@@ -103,3 +103,4 @@ pub mod qualmap;
 pub mod refine;
 #[cfg(feature = "testing")]
 pub mod testing;
+pub mod triplet_bench;

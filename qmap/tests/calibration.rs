@@ -7,7 +7,8 @@
 //! Slow in debug builds (ignored there); run with
 //! `cargo test --release -p qmap --test lib calibration`.
 
-use qmap::estimate::{BenchConfig, Method, MethodSummary, run_bench};
+use qmap::estimate::Method;
+use qmap::triplet_bench::{BenchConfig, MethodSummary, run_bench};
 
 /// A master seed used by no tuning run (the bench defaults use 0, the tuning runs 101).
 const FRESH_SEED: u64 = 0x00CA_11B8;

@@ -3,10 +3,12 @@
 
 use qmap::dist::Dist;
 use qmap::edc::classify;
+use qmap::error::QmapError;
+use qmap::estimate::FullSampler;
 use qmap::estimate::{
-    BenchConfig, EstimatorParams, Fallback, Method, Noise, TripletEstimator, View, bench_scenario,
-    estimate, simulate_views,
+    EstimatorParams, Fallback, Method, Noise, TripletEstimator, View, estimate, simulate_views,
 };
+use qmap::triplet_bench::{BenchConfig, bench_scenario};
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
 
@@ -300,12 +302,12 @@ fn full_and_fast_are_calibrated_seed_fast_is_not() {
         methods: vec![Method::Full, Method::Fast],
         ..BenchConfig::default()
     };
-    let rows = qmap::estimate::run_bench(&cfg).unwrap();
+    let rows = qmap::triplet_bench::run_bench(&cfg).unwrap();
     let (full, fast) = (&rows[0].1, &rows[1].1);
     let mut seed = cfg.clone();
     seed.methods = vec![Method::Fast];
     seed.params.fast = qmap::estimate::FastParams::seed();
-    let old = &qmap::estimate::run_bench(&seed).unwrap()[0].1;
+    let old = &qmap::triplet_bench::run_bench(&seed).unwrap()[0].1;
     eprintln!(
         "log score full {} fast {} seed fast {}; brier full {} fast {} seed fast {}",
         full.log_score, fast.log_score, old.log_score, full.brier, fast.brier, old.brier
@@ -328,4 +330,46 @@ fn full_and_fast_are_calibrated_seed_fast_is_not() {
         eprintln!("{name} confident bins: mean p {p}, frequency {f}");
         assert!((p - f).abs() < 0.15, "{name}: mean p {p} vs frequency {f}");
     }
+}
+
+#[test]
+fn seed_tree_is_valid_reproducible_and_informative() {
+    let cfg = BenchConfig::default();
+    let noise = Noise::from_deg(2.0, 5.0);
+    let mut params = EstimatorParams::default();
+    params.full.sampler = FullSampler::SeedTree;
+    params.full.tree.samples_per_view = 100;
+    let mut p_truth = 0.0;
+    let n = 16;
+    for t in 0..n {
+        let (a, b, c, poses) = bench_scenario(&cfg, t);
+        let mut rng = ChaCha8Rng::seed_from_u64(t as u64);
+        let views = simulate_views(a, b, c, &poses, noise, &mut rng).unwrap();
+        let mut est = TripletEstimator::new(Method::Full, noise, params, 3).unwrap();
+        let mut ok = true;
+        for v in &views {
+            let r = est.add_view(*v).cloned();
+            match r {
+                Ok(e) => {
+                    let s: f64 = e.distribution.probs().iter().sum();
+                    assert!((s - 1.0).abs() < 1e-9);
+                    assert_eq!(e.camera_states.len(), est.views().len());
+                }
+                Err(QmapError::Degenerate(_)) => {
+                    ok = false;
+                    break;
+                }
+                Err(e) => panic!("{e}"),
+            }
+        }
+        if !ok {
+            continue;
+        }
+        let again = estimate(&views, Method::Full, noise, &params, 3).unwrap();
+        assert_eq!(&again.distribution, est.distribution());
+        p_truth += est.distribution().p(classify(a, b, c).unwrap());
+    }
+    let mean = p_truth / n as f64;
+    // uniform would give 0.05; the chain sampler gives about 0.6 on these scenarios
+    assert!(mean > 0.4, "mean P(truth) {mean}");
 }

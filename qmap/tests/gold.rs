@@ -47,13 +47,12 @@
 //! property of a calibrated posterior on these scenarios.
 
 use qmap::dist::Dist;
-use qmap::estimate::{
-    BenchConfig, EstimatorParams, Method, Noise, View, bench_scenario, estimate, simulate_views,
-};
+use qmap::estimate::{EstimatorParams, Method, Noise, View, estimate, simulate_views};
 use qmap::gold::{
     GoldParams, GoldPosterior, abs_det_jacobian, forward, gold_posterior, solve, z_of,
 };
 use qmap::metrics::scores;
+use qmap::triplet_bench::{BenchConfig, bench_scenario};
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
 use std::f64::consts::PI;
@@ -133,7 +132,7 @@ fn tva(p: &[f64; 20], q: &[f64; 20]) -> f64 {
 }
 
 fn median(v: &[f64]) -> f64 {
-    qmap::estimate::quartiles(v)[1]
+    qmap::triplet_bench::quartiles(v)[1]
 }
 
 fn summary(name: &str, rows: &[([f64; 20], usize)]) {
@@ -154,8 +153,8 @@ fn summary(name: &str, rows: &[([f64; 20], usize)]) {
         }
     }
     let n = rows.len() as f64;
-    let q = qmap::estimate::quartiles(&dm);
-    let qe = qmap::estimate::quartiles(&en);
+    let q = qmap::triplet_bench::quartiles(&dm);
+    let qe = qmap::triplet_bench::quartiles(&en);
     eprintln!(
         "{name:>22}: dmse [{:.3}, {:.3}, {:.3}]  entropy [{:.3}, {:.3}, {:.3}]  brier {:.3}  log {:.3}  acc {:.3}",
         q[0],

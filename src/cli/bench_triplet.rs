@@ -2,10 +2,9 @@
 //! `docs/cli.md`).
 
 use super::{CliError, CliResult, emit_json, parse_json, read_file};
-use qmap::estimate::{
-    BenchConfig, EstimatorParams, GoldSummary, Method, MethodSummary, run_bench_report,
-};
+use qmap::estimate::{EstimatorParams, Method};
 use qmap::gold::GoldParams;
+use qmap::triplet_bench::{BenchConfig, GoldSummary, MethodSummary, run_bench_report};
 use std::collections::BTreeMap;
 
 /// Arguments of `qexplore bench triplet`.

@@ -3,9 +3,8 @@
 //! uniform sampling in a state's region.
 
 use criterion::{BenchmarkId, Criterion, criterion_group};
-use qmap::estimate::{
-    BenchConfig, EstimatorParams, Method, Noise, bench_scenario, estimate, simulate_views,
-};
+use qmap::estimate::{EstimatorParams, Method, Noise, estimate, simulate_views};
+use qmap::triplet_bench::{BenchConfig, bench_scenario};
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
 use std::hint::black_box;

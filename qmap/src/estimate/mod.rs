@@ -142,17 +142,12 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
 mod baseline;
-mod bench;
 mod chain;
 mod laplace;
 mod locus;
 mod params;
 mod tree;
 
-pub use bench::{
-    BenchConfig, BenchReport, GoldComparison, GoldSummary, MethodSummary, bench_scenario,
-    bench_views, quartiles, run_bench, run_bench_report,
-};
 pub use params::{
     BaselineParams, ChainParams, EstimatorParams, FastParams, FullParams, FullSampler,
     GeometryParams, SeedTreeParams,
@@ -199,7 +194,7 @@ impl Noise {
         }
     }
 
-    fn validate(&self) -> Result<(), QmapError> {
+    pub(crate) fn validate(&self) -> Result<(), QmapError> {
         for (name, v) in [
             ("azimuth noise", self.azimuth),
             ("heading noise", self.heading),
@@ -930,48 +925,6 @@ mod tests {
         let mid = [pts[0], pts[1], pts[2], [3.0, -2.0]];
         let dm = log_scene_prior(&mid, [6.0, 7.0], &rot) - lp;
         assert!(dm < 0.0 && dm > d1, "{dm} {d1}");
-    }
-
-    #[test]
-    fn seed_tree_is_valid_reproducible_and_informative() {
-        let cfg = BenchConfig::default();
-        let noise = Noise::from_deg(2.0, 5.0);
-        let mut params = EstimatorParams::default();
-        params.full.sampler = FullSampler::SeedTree;
-        params.full.tree.samples_per_view = 100;
-        let mut p_truth = 0.0;
-        let n = 16;
-        for t in 0..n {
-            let (a, b, c, poses) = bench_scenario(&cfg, t);
-            let mut rng = ChaCha8Rng::seed_from_u64(t as u64);
-            let views = simulate_views(a, b, c, &poses, noise, &mut rng).unwrap();
-            let mut est = TripletEstimator::new(Method::Full, noise, params, 3).unwrap();
-            let mut ok = true;
-            for v in &views {
-                let r = est.add_view(*v).cloned();
-                match r {
-                    Ok(e) => {
-                        let s: f64 = e.distribution.probs().iter().sum();
-                        assert!((s - 1.0).abs() < 1e-9);
-                        assert_eq!(e.camera_states.len(), est.views().len());
-                    }
-                    Err(QmapError::Degenerate(_)) => {
-                        ok = false;
-                        break;
-                    }
-                    Err(e) => panic!("{e}"),
-                }
-            }
-            if !ok {
-                continue;
-            }
-            let again = estimate(&views, Method::Full, noise, &params, 3).unwrap();
-            assert_eq!(&again.distribution, est.distribution());
-            p_truth += est.distribution().p(classify(a, b, c).unwrap());
-        }
-        let mean = p_truth / n as f64;
-        // uniform would give 0.05; the chain sampler gives about 0.6 on these scenarios
-        assert!(mean > 0.4, "mean P(truth) {mean}");
     }
 
     #[test]

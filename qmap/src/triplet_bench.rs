@@ -1,10 +1,10 @@
 //! The single-triplet experiment of `qexplore bench triplet`: random scenarios, every
 //! method, scores.
 
-use super::*;
 use crate::dist::Dist;
 use crate::edc::{Frame, State, classify_frame};
 use crate::error::QmapError;
+use crate::estimate::*;
 use crate::gold::{GoldParams, gold_posterior, tv};
 use crate::metrics::{Reliability, brier, log_score};
 use rand::rngs::ChaCha8Rng;
