@@ -12,7 +12,9 @@
 //! triplets would dominate both time and memory at `n = 200`). Reported per run: the
 //! decision median and max, the peak resident memory of the process during the run
 //! (Linux: the `VmHWM` of `/proc/self/status`, reset before the run through
-//! `/proc/self/clear_refs`; runs go one after the other so that each peak is its own),
+//! `/proc/self/clear_refs` where the kernel allows it — `peak_reset` says whether it did;
+//! where it does not, the figure is the process's peak so far, an upper bound; runs go
+//! one after the other so that each peak is its own),
 //! the wall time, the triplets the qualitative map keeps (graph nodes) and observes, and
 //! its quality.
 //!
@@ -65,8 +67,15 @@ pub struct ScaleRun {
     pub decision_median_ms: f64,
     /// Slowest decision (ms).
     pub decision_max_ms: f64,
-    /// Peak resident memory of the process during the run (MB; `None` off Linux).
+    /// Peak resident memory of the process (MB; `None` off Linux): during this run when
+    /// `peak_reset`, else since the process started (an upper bound on the run's own).
     pub peak_memory_mb: Option<f64>,
+    /// Whether the peak was reset before the run (the kernel allowed it).
+    pub peak_reset: bool,
+    /// Resident memory when the run started (MB): memory the allocator kept from earlier
+    /// runs of the same process counts in `peak_memory_mb`; a run alone in its process
+    /// starts near 0.
+    pub rss_before_mb: Option<f64>,
     /// Wall time of the run (s).
     pub wall_s: f64,
     /// Landmarks seen.
@@ -152,10 +161,25 @@ pub fn peak_memory_mb() -> Option<f64> {
     Some(kb / 1024.0)
 }
 
+/// Resident memory of this process now (MB), from `/proc/self/status`.
+fn resident_memory_mb() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = s.lines().find(|l| l.starts_with("VmRSS:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
 /// Reset the peak resident memory to the current one (Linux `clear_refs` 5); whether it
-/// worked.
+/// worked (some kernels accept the write and keep the old peak: then the peak is checked
+/// against the resident memory and `false` returned).
 pub fn reset_peak_memory() -> bool {
-    std::fs::write("/proc/self/clear_refs", "5").is_ok()
+    if std::fs::write("/proc/self/clear_refs", "5").is_err() {
+        return false;
+    }
+    match (peak_memory_mb(), resident_memory_mb()) {
+        (Some(peak), Some(rss)) => peak <= rss + 1.0,
+        _ => false,
+    }
 }
 
 fn median(v: &[f64]) -> f64 {
@@ -180,6 +204,7 @@ pub fn run_scale(
     let policy_name = policy.name().to_string();
     let policy = policy.build(&core_params(params));
     let reset = reset_peak_memory();
+    let rss_before_mb = resident_memory_mb();
     let started = Instant::now();
     let mut sim = Sim::new(world, params.sim, seed)?;
     let mut ex =
@@ -219,7 +244,7 @@ pub fn run_scale(
     };
     ex.propagate()?;
     let wall_s = started.elapsed().as_secs_f64();
-    let peak = if reset { peak_memory_mb() } else { None };
+    let peak = peak_memory_mb();
     let qm = ex.qualmap();
     // Observed accuracy over every observed triplet.
     let mut obs_ok = 0usize;
@@ -292,6 +317,8 @@ pub fn run_scale(
         decision_median_ms: median(&timer.ms),
         decision_max_ms: timer.ms.iter().copied().fold(0.0, f64::max),
         peak_memory_mb: peak,
+        peak_reset: reset,
+        rss_before_mb,
         wall_s,
         landmarks_seen: ex.landmarks_seen().len(),
         kept_triplets: qm.graph().num_nodes(),

@@ -164,7 +164,11 @@ pub fn run(args: Args) -> CliResult {
                 r.decisions,
                 r.decision_median_ms,
                 r.decision_max_ms,
-                r.peak_memory_mb.map_or("-".into(), |m| format!("{m:.0}")),
+                r.peak_memory_mb.map_or("-".into(), |m| if r.peak_reset {
+                    format!("{m:.0}")
+                } else {
+                    format!("≤ {m:.0}")
+                }),
                 r.wall_s,
                 r.landmarks_seen,
                 r.kept_triplets,
@@ -201,7 +205,12 @@ pub fn run(args: Args) -> CliResult {
             kind: kind.name().to_string(),
             decision_median: fit_exponent(&pts(&|r| r.decision_median_ms)),
             decision_max: fit_exponent(&pts(&|r| r.decision_max_ms)),
-            memory: fit_exponent(&pts(&|r| r.peak_memory_mb.unwrap_or(0.0))),
+            // Only peaks measured per run have a growth rate.
+            memory: if local.iter().all(|r| r.peak_reset) {
+                fit_exponent(&pts(&|r| r.peak_memory_mb.unwrap_or(0.0)))
+            } else {
+                None
+            },
         };
         let show = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.2}"));
         title.push_str(&format!(
