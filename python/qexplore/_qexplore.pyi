@@ -149,8 +149,9 @@ def explore(
     ``estimates``, ``final``, ``planning_ms``, ``steps``, ``stop_reason``,
     ``stop_detail``, ``tfg_edges``, ``tfg_vertices``, ``elapsed_ms``).
 
-    ``sensor``: only ``"range-bearing"`` (bearing mode is not available yet). ``out``:
-    a directory to write ``run.json`` to. ``progress``: called after every decision.
+    ``sensor``: ``"range-bearing"`` (a depth camera) or ``"bearing"`` (bearings only:
+    no landmark ranges anywhere, the EKF initialises landmarks from bearings), as
+    ``--sensor``. ``out``: a directory to write ``run.json`` to. ``progress``: called after every decision.
     Without the GIL; Ctrl-C stops the run at the next decision (``KeyboardInterrupt``).
     """
 

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
-use eval::explore::{ExploreParams, Progress, run_with_policy};
+use eval::explore::{ExploreParams, Progress, SensorMode, run_with_policy};
 use planner::PlannerError;
 use planner::explorer::{DecisionContext, Outcome, Policy, PolicyKind, StopReason};
 use pyo3::prelude::*;
@@ -13,9 +13,6 @@ use pyo3::types::PyDict;
 
 use crate::convert::{bad, from_py, given, internal, repr, to_count, to_py, to_str, to_u64};
 use crate::world::world_arg;
-
-/// The only landmark sensor mode the simulator host offers.
-pub const SENSOR_MODES: &str = "range-bearing";
 
 /// Exploration parameters from a dict (the JSON of a ``--params`` file: the core's
 /// fields at the top level, the simulator's under ``sim``), validated; the defaults for
@@ -36,19 +33,15 @@ pub fn default_params(py: Python<'_>) -> PyResult<Bound<'_, PyAny>> {
     to_py(py, &ExploreParams::default())
 }
 
-/// Check the sensor mode.
-pub fn check_sensor(sensor: Option<&Bound<'_, PyAny>>) -> PyResult<()> {
-    let Some(s) = sensor.filter(|s| !s.is_none()) else {
-        return Ok(());
-    };
-    match to_str(s, "sensor")?.as_str() {
-        "range-bearing" => Ok(()),
-        "bearing" => Err(bad(
-            "sensor: bearing mode is not available yet; the simulator host runs range-bearing only",
-        )),
-        other => Err(bad(format!(
-            "sensor: `{other}` is not a sensor mode (available: {SENSOR_MODES})"
-        ))),
+/// The landmark sensor mode (``"range-bearing"``, the default, or ``"bearing"``), as
+/// the command line's ``--sensor`` reads it; a bad value is a `ValueError` with the
+/// command line's message.
+pub fn sensor_mode(sensor: Option<&Bound<'_, PyAny>>) -> PyResult<SensorMode> {
+    match given(sensor) {
+        Some(s) => to_str(s, "sensor")?
+            .parse::<SensorMode>()
+            .map_err(|e| bad(format!("sensor: {e}"))),
+        None => Ok(SensorMode::default()),
     }
 }
 
@@ -116,7 +109,10 @@ fn prepare_out_dir(dir: &Path) -> PyResult<()> {
 /// ``"nbv"``, ``"frontier"`` or ``"random"``. ``max_steps`` caps the planning
 /// decisions. ``params``: the exploration parameters as a dict (the JSON of a
 /// ``--params`` file; see :func:`default_params`). ``sensor``: ``"range-bearing"``
-/// (bearing-only mode is not available yet). ``map``: the known-obstacle map,
+/// (bearing and range to every landmark seen, a depth camera) or ``"bearing"``
+/// (bearings only, a monocular camera: the simulated camera reports no ranges, the
+/// EKF initialises landmarks from bearings and the qualitative map uses no ranges; the
+/// range scanner still maps the obstacles), as ``--sensor``. ``map``: the known-obstacle map,
 /// ``"surfaces"`` or ``"tfg"``. ``out``: a directory to write ``run.json`` to (the
 /// same bytes as the CLI's apart from the ``*_ms`` timings); nothing is written
 /// without it. ``progress``: called with a dict (``step``, ``max_steps``, ``t``,
@@ -154,6 +150,7 @@ pub fn explore<'py>(
         None => 0,
     };
     let mut params = explore_params(params)?;
+    sensor_mode(sensor)?.apply(&mut params);
     if let Some(m) = to_count(max_steps, "max_steps")? {
         if m == 0 {
             return Err(bad("max_steps: must be at least 1"));
@@ -170,7 +167,6 @@ pub fn explore<'py>(
         "tfg" => true,
         m => return Err(bad(format!("map: `{m}` is not one of surfaces, tfg"))),
     };
-    check_sensor(sensor)?;
     let out_dir: Option<PathBuf> = match given(out) {
         Some(o) => Some(
             o.extract()

@@ -87,7 +87,7 @@ def as_python_message(cli_message: str, files: Optional[Dict[str, str]] = None) 
     for path, arg in (files or {}).items():
         msg = msg.replace(f"--params {path}", arg).replace(path, arg)
     for flag in ["--world", "--policy", "--max-steps", "--map", "--kind", "--size", "--samples",
-                 "--box", "--out", "--seed"]:
+                 "--box", "--out", "--seed", "--sensor"]:
         if msg.startswith(flag):
             msg = flag[2:].replace("-", "_") + msg[len(flag):]
     return msg

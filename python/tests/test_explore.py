@@ -35,6 +35,25 @@ def test_same_record_as_the_cli(cli, tmp_path):
     assert strip_ms(got) == strip_ms(want)
 
 
+def test_bearing_sensor_is_the_clis(cli, tmp_path):
+    # Bearing-only mode: the same record as `qexplore explore --sensor bearing`, with and
+    # without a params file, and not the range-bearing record.
+    want, _ = cli_run(cli, tmp_path, "s", ["--world", "arena", "--seed", 5, "--max-steps", 5,
+                                           "--sensor", "bearing"])
+    got = q.explore("arena", seed=5, max_steps=5, sensor="bearing")
+    assert strip_ms(got) == strip_ms(want)
+    ranged = q.explore("arena", seed=5, max_steps=5, sensor="range-bearing")
+    assert strip_ms(ranged) != strip_ms(got)
+    params = {"keyframe_distance": 0.5, "sim": {"scan_beams": 90}}
+    path = write_json(tmp_path / "bp.json", params)
+    want, _ = cli_run(cli, tmp_path, "t", ["--world", "field", "--policy", "frontier",
+                                           "--seed", 2, "--max-steps", 4, "--params", path,
+                                           "--sensor", "bearing"])
+    got = q.explore("field", policy="frontier", seed=2, max_steps=4, params=params,
+                    sensor="bearing")
+    assert strip_ms(got) == strip_ms(want)
+
+
 def test_out_writes_the_same_run_json(cli, tmp_path):
     want, _ = cli_run(cli, tmp_path, "c", ["--world", "field", "--policy", "random", "--seed", 4,
                                            "--max-steps", 4])
@@ -66,6 +85,8 @@ def test_errors_are_the_clis(cli, tmp_path):
         (["--map", "grid"], {"map": "grid"}, {}),
         (["--world", "nowhere"], {"world": "nowhere"}, {}),
         (["--world", "gen:maze:x"], {"world": "gen:maze:x"}, {}),
+        (["--sensor", "sonar"], {"sensor": "sonar"}, {}),
+        (["--sensor", "Bearing"], {"sensor": "Bearing"}, {}),
     ]
     for k, p in enumerate([{"keyframe_distance": -1.0}, {"nbv": {"path_step": -1.0}},
                            {"sim": {"dt": 0.0}}, {"qualmap": {"azimuth_noise_deg": -2.0}},
@@ -82,10 +103,8 @@ def test_errors_are_the_clis(cli, tmp_path):
         q.explore(params={"keyframe_distance": float("nan")})
     with pytest.raises(ValueError, match="params: "):
         q.explore(params={"keyframe_distance": "far"})
-    with pytest.raises(ValueError, match="sensor: bearing mode is not available yet"):
-        q.explore(sensor="bearing")
-    with pytest.raises(ValueError, match="sensor: `sonar` is not a sensor mode"):
-        q.explore(sensor="sonar")
+    with pytest.raises(ValueError, match="sensor must be a string"):
+        q.explore(sensor=1)
     with pytest.raises(ValueError, match="seed must be an integer"):
         q.explore(seed=-1)
     with pytest.raises(ValueError, match="max_steps must be an integer"):
