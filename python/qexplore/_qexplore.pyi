@@ -55,9 +55,10 @@ def classify(a: Sequence[float], b: Sequence[float], c: Sequence[float]) -> int:
 @overload
 def classify(a: _ArrayLike, b: _ArrayLike, c: _ArrayLike) -> Union[int, npt.NDArray[np.int64]]: ...
 
-def _bench_classify(a: _ArrayLike, b: _ArrayLike, c: _ArrayLike, repeats: int = 20) -> Dict[str, float]:
+def _bench_classify(a: _ArrayLike, b: _ArrayLike, c: _ArrayLike, repeats: int = 20) -> Dict[str, Any]:
     """Pure-Rust timing of ``classify`` on the same arrays (for ``bench_classify.py``):
-    ``{"n", "batch_s", "call_s"}``, the best of ``repeats`` passes."""
+    ``{"n", "batch_s", "batch_median_s", "call_s", "call_median_s", "passes_s"}``, the
+    best and the median of ``repeats`` passes (seconds; a call is a pass over ``N``)."""
 
 def compose(p1: _ArrayLike, p2: _ArrayLike) -> _FloatArray:
     """Compose P(AB:C) = ``p1`` and P(BC:D) = ``p2`` into P(AB:D) with the library's

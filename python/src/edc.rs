@@ -108,8 +108,9 @@ pub fn classify<'py>(
 }
 
 /// Pure-Rust timing of :func:`classify` on the same arrays, for the benchmark script:
-/// the best of ``repeats`` passes over the ``N`` triples (``batch_s``, seconds) and the
-/// time of one call (``call_s``, best pass divided by ``N``).
+/// the best and the median of ``repeats`` passes over the ``N`` triples (``batch_s``,
+/// ``batch_median_s``, seconds), the time of one call (``call_s``, ``call_median_s``:
+/// the pass divided by ``N``) and every pass (``passes_s``).
 #[pyfunction]
 #[pyo3(name = "_bench_classify", signature = (a, b, c, repeats=20))]
 pub fn bench_classify<'py>(
@@ -126,7 +127,7 @@ pub fn bench_classify<'py>(
         .map(|i| [point(&ra, i), point(&rb, i), point(&rc, i)])
         .collect();
     let mut out = vec![0u8; n];
-    let mut best = f64::INFINITY;
+    let mut passes = Vec::with_capacity(repeats.max(1));
     for _ in 0..repeats.max(1) {
         let t0 = Instant::now();
         for (o, t) in out.iter_mut().zip(&triples) {
@@ -134,12 +135,19 @@ pub fn bench_classify<'py>(
             *o = qmap::edc::classify(t[0], t[1], t[2]).map_or(0, |s| s.number());
         }
         std::hint::black_box(&out);
-        best = best.min(t0.elapsed().as_secs_f64());
+        passes.push(t0.elapsed().as_secs_f64());
     }
+    let mut sorted = passes.clone();
+    sorted.sort_by(f64::total_cmp);
+    let best = sorted[0];
+    let median = sorted[sorted.len() / 2];
     let d = PyDict::new(py);
     d.set_item("n", n)?;
     d.set_item("batch_s", best)?;
+    d.set_item("batch_median_s", median)?;
     d.set_item("call_s", best / n as f64)?;
+    d.set_item("call_median_s", median / n as f64)?;
+    d.set_item("passes_s", passes)?;
     Ok(d)
 }
 
