@@ -36,8 +36,9 @@ impl World {
 
     /// A world from JSON text in the world-file format (validated).
     #[staticmethod]
-    fn from_json(text: &str) -> PyResult<World> {
-        eval::world::World::from_json(text)
+    #[pyo3(text_signature = "(text)")]
+    fn from_json(text: &Bound<'_, PyAny>) -> PyResult<World> {
+        eval::world::World::from_json(&to_str(text, "text")?)
             .map(|w| World { inner: w })
             .map_err(|e| bad(format!("world: {e}")))
     }

@@ -8,6 +8,8 @@ import pytest
 
 import qexplore as q
 
+from conftest import strip_ms
+
 
 def host_loop(world, seed, params=None, policy="nbv"):
     """examples/nbv_embed.rs in Python: sense, step the core, act, until done."""
@@ -31,11 +33,19 @@ def host_loop(world, seed, params=None, policy="nbv"):
 @pytest.mark.parametrize("world,seed,policy,params", [
     ("arena", 1, "nbv", {"max_steps": 8}),
     ("office", 2, "frontier", {"max_steps": 6, "sim": {"scan_beams": 90}}),
+    # Bearing-only sensing: the parameters explore(sensor="bearing") sets.
+    ("field", 3, "nbv", {"max_steps": 6, "sim": {"camera_range": False},
+                         "qualmap": {"ranges": False}}),
 ])
 def test_python_host_reaches_the_same_numbers_as_explore(world, seed, policy, params):
     w = q.load_world(world)
     sim, core, out, decisions = host_loop(w, seed, params, policy)
     rec = q.explore(w, policy=policy, seed=seed, params=params)
+    if not params.get("sim", {}).get("camera_range", True):
+        # The same run as the sensor mode that sets those parameters.
+        bearing = q.explore(w, policy=policy, seed=seed, params={"max_steps": params["max_steps"]},
+                            sensor="bearing")
+        assert strip_ms(bearing) == strip_ms(rec)
     assert out["stop_reason"] == rec["stop_reason"]
     assert w.score(core.qualmap()) == rec["final"]
     assert sim.ticks == rec["ticks"]

@@ -86,6 +86,8 @@ def test_world_errors(cli, tmp_path):
         q.World.from_dict(bad)
     with pytest.raises(ValueError, match="world: "):
         q.World.from_json("{not json")
+    with pytest.raises(ValueError, match="text must be a string"):
+        q.World.from_json(3)
     with pytest.raises(ValueError):
         q.load_world(None)
     with pytest.raises(ValueError, match="world must be"):
