@@ -185,6 +185,16 @@ pub fn explore<'py>(
         None => None,
     };
 
+    // The core's construction-time checks (the belief's parameters among them) before
+    // the run, so that a bad parameter is a ValueError and not a fault of the run.
+    planner::explorer::Explorer::new(
+        eval::explore::setup_for(&w),
+        eval::explore::core_params(&params),
+        policy.build(&params.core),
+        seed,
+    )
+    .map_err(|e| bad(format!("params: {e}")))?;
+
     let abort: Abort = Arc::new(Mutex::new(None));
     let wrapped = Box::new(Interruptible {
         inner: policy.build(&params.core),

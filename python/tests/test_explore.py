@@ -103,6 +103,11 @@ def test_errors_are_the_clis(cli, tmp_path):
         q.explore(params={"keyframe_distance": float("nan")})
     with pytest.raises(ValueError, match="params: "):
         q.explore(params={"keyframe_distance": "far"})
+    # Checked when the core is built (not by the params' validation): still before the run.
+    for belief in [{"gate": float("nan")}, {"min_parallax": float("inf")},
+                   {"delayed_init_inflation": float("nan")}]:
+        with pytest.raises(ValueError, match="params: "):
+            q.explore(params={"belief": belief}, max_steps=1)
     with pytest.raises(ValueError, match="sensor must be a string"):
         q.explore(sensor=1)
     with pytest.raises(ValueError, match="seed must be an integer"):
