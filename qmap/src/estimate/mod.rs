@@ -92,7 +92,7 @@
 //!   importance sampling over all 11 unknowns of the 3-view problem, every exact root of
 //!   the noiseless system weighted by prior / |det J|; `qmap/tests/gold.rs`, and the
 //!   `gold` row of `qexplore bench triplet`, which reports each method's total-variation
-//!   distance to it). The result is calibrated (see [`MethodSummary::reliability`]).
+//!   distance to it). The result is calibrated (see [`crate::triplet_bench::MethodSummary::reliability`]).
 //! * [`Method::Fast`] — one chain of the measured values, no noise samples; the chain's
 //!   tolerance is the inflated width `sigma_scale·√(σφ² + σψ²)`, and a motion ray that
 //!   misses the next locus continues to the locus point nearest its direction, penalised
