@@ -1,8 +1,8 @@
 //! `qexplore bench scale`: exploration cost and map quality against the number of
 //! landmarks (`eval::scale`). Generated worlds of each kind at each landmark count, a
-//! fixed density and a fixed decision budget, policy nbv, runs one after the other (so
-//! that each run's peak memory is its own). With `--dense-up-to N` the counts up to N are
-//! also run with the frontier policy twice, with the default (local) graph and with the
+//! fixed density and a fixed decision budget, policy nbv, each run in a process of its
+//! own, one after the other (so that each run's peak memory is its own). With
+//! `--dense-up-to N` the counts up to N are also run with the frontier policy twice, with the default (local) graph and with the
 //! seed's dense triplet graph (`qualmap.dense`, no incremental propagation): frontier does
 //! not read the map, so both see the same run and their map quality differs only by the
 //! graph.
@@ -54,6 +54,12 @@ pub struct Args {
     /// Output directory.
     #[arg(long, default_value = "qexplore-out/bench-scale")]
     pub out: PathBuf,
+    /// Internal: run the one row `GRAPH:POLICY` (`local:nbv`, `local:frontier`,
+    /// `dense:frontier`) of the one kind and count given, print its JSON and write
+    /// nothing. The command runs every row this way, in a process of its own, so that
+    /// each row's peak memory is its own.
+    #[arg(long, hide = true)]
+    pub row: Option<String>,
 }
 
 #[derive(Serialize)]
@@ -130,31 +136,77 @@ pub fn run(args: Args) -> CliResult {
             worlds.push((kind, n, w));
         }
     }
-    prepare_out_dir(&args.out)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads)
         .build()
         .map_err(|e| CliError::Internal(anyhow::anyhow!("thread pool: {e}")))?;
+    if let Some(row) = &args.row {
+        use eval::explore::PolicyKind;
+        let (graph, policy) = row
+            .split_once(':')
+            .ok_or_else(|| CliError::bad("--row: expected GRAPH:POLICY"))?;
+        let policy: PolicyKind = policy
+            .parse()
+            .map_err(|e| CliError::bad(format!("--row: {e}")))?;
+        let p = match graph {
+            "local" => &params,
+            "dense" => &dense,
+            other => return Err(CliError::bad(format!("--row: unknown graph `{other}`"))),
+        };
+        let [(kind, _, world)] = worlds.as_slice() else {
+            return Err(CliError::bad("--row needs exactly one kind and one count"));
+        };
+        let r = pool
+            .install(|| run_scale(world, *kind, policy, p, args.seed, args.sample))
+            .map_err(|e| CliError::Internal(anyhow::anyhow!("{e}")))?;
+        return emit_json(&r);
+    }
+    prepare_out_dir(&args.out)?;
+    let exe = std::env::current_exe()
+        .map_err(|e| CliError::Internal(anyhow::anyhow!("locating the executable: {e}")))?;
+    // One row in a process of its own (so that its peak memory is its own).
+    let run_row =
+        |kind: WorldKind, n: usize, graph: &str, policy: &str| -> Result<ScaleRun, CliError> {
+            let mut cmd = std::process::Command::new(&exe);
+            cmd.args(["bench", "scale", "--kinds", kind.name()])
+                .args(["--landmarks", &n.to_string()])
+                .args(["--density", &args.density.to_string()])
+                .args(["--decisions", &args.decisions.to_string()])
+                .args(["--seed", &args.seed.to_string()])
+                .args(["--world-seed", &args.world_seed.to_string()])
+                .args(["--sample", &args.sample.to_string()])
+                .args(["--threads", &args.threads.to_string()])
+                .args(["--row", &format!("{graph}:{policy}")]);
+            if let Some(p) = &args.params {
+                cmd.arg("--params").arg(p);
+            }
+            let out = cmd
+                .output()
+                .map_err(|e| CliError::Internal(anyhow::anyhow!("running a row: {e}")))?;
+            if !out.status.success() {
+                return Err(CliError::Internal(anyhow::anyhow!(
+                    "{} n={n} {graph}:{policy}: {}",
+                    kind.name(),
+                    String::from_utf8_lossy(&out.stderr).trim()
+                )));
+            }
+            serde_json::from_slice(&out.stdout)
+                .map_err(|e| CliError::Internal(anyhow::anyhow!("reading a row's output: {e}")))
+        };
     let mut rows: Vec<Row> = Vec::new();
     let mut table = String::from(
         "| kind | n | graph | policy | decisions | decision median (ms) | max (ms) | peak memory (MB) | wall (s) | seen | kept triplets | observed | observed acc | sample acc | sample Brier | answered |\n|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
-    for (kind, n, world) in &worlds {
-        use eval::explore::PolicyKind;
-        let mut modes: Vec<(&'static str, PolicyKind, &eval::explore::ExploreParams)> =
-            vec![("local", PolicyKind::Nbv, &params)];
+    for (kind, n, _) in &worlds {
+        let mut modes: Vec<(&'static str, &'static str)> = vec![("local", "nbv")];
         if *n <= args.dense_up_to {
             // The frontier policy does not read the qualitative map: both graphs see the
             // same run, so their quality differs only by the graph.
-            modes.push(("local", PolicyKind::Frontier, &params));
-            modes.push(("dense", PolicyKind::Frontier, &dense));
+            modes.push(("local", "frontier"));
+            modes.push(("dense", "frontier"));
         }
-        for (mode, policy, p) in modes {
-            let r = pool
-                .install(|| run_scale(world, *kind, policy, p, args.seed, args.sample))
-                .map_err(|e| {
-                    CliError::Internal(anyhow::anyhow!("{} n={n} {mode}: {e}", kind.name()))
-                })?;
+        for (mode, policy) in modes {
+            let r = run_row(*kind, *n, mode, policy)?;
             let line = format!(
                 "| {} | {} | {} | {} | {} | {:.1} | {:.1} | {} | {:.1} | {} | {} | {} | {:.3} | {:.3} | {:.3} | {}/{} |\n",
                 r.kind,
