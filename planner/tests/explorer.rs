@@ -378,6 +378,18 @@ fn bad_input_names_the_field() {
         })
         .unwrap_err();
     assert_eq!(field(e), "observations[0].bearing");
+    let e = ex
+        .step(CycleInput {
+            motion: Motion::Odometry(Odometry {
+                ds: 1e308,
+                dtheta: 1e308,
+            }),
+            observations: &[],
+            scan: None,
+            dt: 0.1,
+        })
+        .unwrap_err();
+    assert_eq!(field(e), "odometry");
     for (p, want) in [
         (
             ExplorerParams {

@@ -154,6 +154,7 @@ def test_bad_cycle_input_raises_before_anything_is_ingested():
     cases = [
         (dict(odometry=(np.nan, 0.0)), r"odometry\[0\] is not a finite number"),
         (dict(odometry={"ds": 0.1}), "odometry: missing `dtheta`"),
+        (dict(odometry=(1e308, 1e308)), "one cycle's motion must be within"),
         (dict(pose=(np.nan, 0, 0), covariance=np.eye(3)), r"host pose\[0\] is not a finite"),
         (dict(pose=(1, 1, 0)), "covariance .* is required with pose"),
         (dict(pose=(1, 1, 0), covariance=np.eye(2)), r"covariance must have shape \(3, 3\)"),

@@ -113,6 +113,10 @@ impl Default for RobotModel {
     }
 }
 
+/// Largest odometry one cycle may report, in metres and in radians: a larger one is a
+/// fault of the host (units, wiring), refused as bad input.
+pub const MAX_CYCLE_MOTION: f64 = 1000.0;
+
 /// The landmark camera as the core models it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -1170,6 +1174,21 @@ impl Explorer {
         if !(input.dt.is_finite() && input.dt > 0.0) {
             return Err(PlannerError::invalid("dt", "must be positive and finite"));
         }
+        if let Motion::Odometry(o) = input.motion {
+            crate::error::check_finite("odometry", &[o.ds, o.dtheta])?;
+            // One cycle's motion: anything beyond this is a unit or wiring fault of the
+            // host, not a motion (the filter's covariance would overflow).
+            if o.ds.abs() > MAX_CYCLE_MOTION || o.dtheta.abs() > MAX_CYCLE_MOTION {
+                return Err(PlannerError::invalid(
+                    "odometry",
+                    format!(
+                        "one cycle's motion must be within {MAX_CYCLE_MOTION} m and \
+                         {MAX_CYCLE_MOTION} rad (got ds {}, dtheta {})",
+                        o.ds, o.dtheta
+                    ),
+                ));
+            }
+        }
         self.last_dt = input.dt;
         let first = !self.started;
         self.started = true;
@@ -1180,7 +1199,6 @@ impl Explorer {
         match input.motion {
             Motion::None => {}
             Motion::Odometry(o) => {
-                crate::error::check_finite("odometry", &[o.ds, o.dtheta])?;
                 self.odometer += o.ds.abs();
                 self.belief.predict(o)?;
             }
