@@ -16,7 +16,7 @@ use planner::PlannerError;
 use planner::belief::{Observation, Odometry as BeliefOdometry};
 use planner::explorer::{
     CycleInput, DecisionEvent, Explorer, ExplorerObserver, ExplorerParams, ExplorerSetup, Motion,
-    RobotModel, SensorModel, Status,
+    RobotModel, SensorModel, Status, StopReason,
 };
 pub use planner::explorer::{Policy, PolicyKind};
 use qmap::edc::State;
@@ -278,6 +278,55 @@ pub struct RobotMap {
     pub landmarks: Vec<([f64; 2], f64)>,
 }
 
+/// Drive `ex` with `sim` until the core stops: each cycle the simulator's landmark
+/// detections and scan go in (after `before(sim, observer)`), the observer sees the
+/// core's decisions, `after(observer)` may end the run with an error, and the command
+/// moves the simulated robot, whose odometry is the next cycle's motion. The core ends a
+/// run by twice its cycle budget at the latest; running past that is a fault. Returns
+/// why it stopped. `O(cycles)` core steps.
+pub(crate) fn drive<O: ExplorerObserver>(
+    sim: &mut Sim,
+    ex: &mut Explorer,
+    observer: &mut O,
+    dt: f64,
+    mut before: impl FnMut(&Sim, &mut O),
+    mut after: impl FnMut(&mut O) -> Result<(), EvalError>,
+) -> Result<StopReason, EvalError> {
+    let (_, max_cycles) = ex.budget();
+    let mut motion = Motion::None;
+    loop {
+        let obs = observations(&sim.observe_landmarks());
+        let scan = sim.scan();
+        before(sim, observer);
+        let out = ex.step_observed(
+            CycleInput {
+                motion,
+                observations: &obs,
+                scan: Some(&scan),
+                dt,
+            },
+            observer,
+        )?;
+        after(observer)?;
+        if let Status::Done(r) = out.status {
+            return Ok(r);
+        }
+        if sim.ticks() > max_cycles.saturating_mul(2).saturating_add(10_000) {
+            return Err(EvalError::Upstream(
+                "the core kept running past its cycle budget".into(),
+            ));
+        }
+        let step = sim.step(Command {
+            v: out.command.v,
+            omega: out.command.omega,
+        });
+        motion = Motion::Odometry(BeliefOdometry {
+            ds: step.odometry.ds,
+            dtheta: step.odometry.dtheta,
+        });
+    }
+}
+
 /// [`run_with_policy`], also returning the robot's own map.
 ///
 /// # Errors
@@ -298,46 +347,18 @@ pub fn explore_with_map(
         Explorer::new(setup_for(world), core_params(params), policy, seed).map_err(param_error)?;
     let truth = truth_table(world)?;
     let mut scorer = Scorer::new(&truth, progress);
-    let dt = params.sim.dt;
-    let (_, max_cycles) = ex.budget();
-    let mut motion = Motion::None;
-    let stop = loop {
-        let obs = observations(&sim.observe_landmarks());
-        let scan = sim.scan();
-        scorer.t = sim.time();
-        scorer.tick = sim.ticks();
-        scorer.path_length = sim.path_length();
-        let out = ex.step_observed(
-            CycleInput {
-                motion,
-                observations: &obs,
-                scan: Some(&scan),
-                dt,
-            },
-            &mut scorer,
-        )?;
-        if let Some(e) = scorer.error.take() {
-            return Err(e);
-        }
-        if let Status::Done(r) = out.status {
-            break r;
-        }
-        // The core ends a run by twice its cycle budget at the latest; beyond that it
-        // is at fault.
-        if sim.ticks() > max_cycles.saturating_mul(2).saturating_add(10_000) {
-            return Err(EvalError::Upstream(
-                "the core kept running past its cycle budget".into(),
-            ));
-        }
-        let step = sim.step(Command {
-            v: out.command.v,
-            omega: out.command.omega,
-        });
-        motion = Motion::Odometry(BeliefOdometry {
-            ds: step.odometry.ds,
-            dtheta: step.odometry.dtheta,
-        });
-    };
+    let stop = drive(
+        &mut sim,
+        &mut ex,
+        &mut scorer,
+        params.sim.dt,
+        |sim, scorer| {
+            scorer.t = sim.time();
+            scorer.tick = sim.ticks();
+            scorer.path_length = sim.path_length();
+        },
+        |scorer| scorer.error.take().map_or(Ok(()), Err),
+    )?;
     ex.propagate()?;
     let estimates = ex.qualmap().estimates();
     let final_score = score_estimates(&truth, &estimates)?;
@@ -363,7 +384,7 @@ pub fn explore_with_map(
         world: world.name.clone(),
         policy: name,
         seed,
-        dt,
+        dt: params.sim.dt,
         ticks: sim.ticks(),
         trajectory,
         collisions: sim.collisions(),

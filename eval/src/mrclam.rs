@@ -1029,32 +1029,6 @@ pub struct MrclamReport {
     pub per_triplet: Vec<TripletResult>,
 }
 
-/// Farthest-point sample of `k` of `items` (first first), returned in input order.
-fn farthest(poses: &[[f64; 3]], k: usize) -> Vec<usize> {
-    if poses.is_empty() || k == 0 {
-        return Vec::new();
-    }
-    let d2 = |a: &[f64; 3], b: &[f64; 3]| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
-    let mut chosen = vec![0];
-    let mut near: Vec<f64> = poses.iter().map(|p| d2(p, &poses[0])).collect();
-    while chosen.len() < k.min(poses.len()) {
-        let (mut best, mut bd) = (None, 0.0);
-        for (i, &d) in near.iter().enumerate() {
-            if d > bd {
-                bd = d;
-                best = Some(i);
-            }
-        }
-        let Some(b) = best else { break };
-        chosen.push(b);
-        for (i, p) in poses.iter().enumerate() {
-            near[i] = near[i].min(d2(p, &poses[b]));
-        }
-    }
-    chosen.sort_unstable();
-    chosen
-}
-
 /// Starts of windows tried per triplet at most.
 const MAX_WINDOW_STARTS: usize = 64;
 
@@ -1097,7 +1071,7 @@ fn choose_views(
         return Vec::new();
     }
     let poses: Vec<[f64; 3]> = best.iter().map(|&i| views[i].pose).collect();
-    farthest(&poses, p.views_cap())
+    qmap::qualmap::farthest_point_sample(&poses, p.views_cap(), |q| [q[0], q[1]])
         .into_iter()
         .map(|k| best[k])
         .collect()

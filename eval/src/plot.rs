@@ -388,3 +388,96 @@ pub fn reliability_svg(
     }
     Ok(out)
 }
+
+/// One line of the scale plot: a name and `(n, value)` points.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScaleSeries {
+    /// Legend.
+    pub name: String,
+    /// `(n, value)`, ascending `n`.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// The scale plot as SVG: decision time (ms) and peak memory (MB) against the number of
+/// landmarks, both on log axes, one line per series; `title` carries the fitted
+/// exponents. `O(points)`.
+pub fn scale_svg(
+    time: &[ScaleSeries],
+    memory: &[ScaleSeries],
+    title: &str,
+) -> Result<String, EvalError> {
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (1000, 430)).into_drawing_area();
+        let draw = || -> Result<(), String> {
+            let e = |x: DrawingAreaErrorKind<std::io::Error>| x.to_string();
+            root.fill(&WHITE).map_err(e)?;
+            let root = root.titled(title, ("sans-serif", 16)).map_err(e)?;
+            let panels = root.split_evenly((1, 2));
+            for (pi, (area, series)) in panels.iter().zip([time, memory]).enumerate() {
+                let pts = series.iter().flat_map(|s| s.points.iter().copied());
+                let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, 0.0f64, f64::MAX, 0.0f64);
+                for (x, y) in pts.filter(|p| p.0 > 0.0 && p.1 > 0.0) {
+                    x0 = x0.min(x);
+                    x1 = x1.max(x);
+                    y0 = y0.min(y);
+                    y1 = y1.max(y);
+                }
+                if x1 <= 0.0 {
+                    (x0, x1, y0, y1) = (1.0, 10.0, 1.0, 10.0);
+                }
+                let label = if pi == 0 {
+                    "decision time (ms)"
+                } else {
+                    "peak memory (MB)"
+                };
+                let mut chart = ChartBuilder::on(area)
+                    .margin(12)
+                    .x_label_area_size(35)
+                    .y_label_area_size(55)
+                    .caption(label, ("sans-serif", 14))
+                    .build_cartesian_2d(
+                        (x0 * 0.8..x1 * 1.25).log_scale(),
+                        (y0 * 0.5..y1 * 2.0).log_scale(),
+                    )
+                    .map_err(e)?;
+                chart
+                    .configure_mesh()
+                    .x_desc("landmarks")
+                    .y_desc(label)
+                    .draw()
+                    .map_err(e)?;
+                for (k, s) in series.iter().enumerate() {
+                    let c = SERIES_COLOURS[k % SERIES_COLOURS.len()];
+                    let p: Vec<(f64, f64)> = s
+                        .points
+                        .iter()
+                        .copied()
+                        .filter(|p| p.0 > 0.0 && p.1 > 0.0)
+                        .collect();
+                    chart
+                        .draw_series(LineSeries::new(p.clone(), c.stroke_width(2)))
+                        .map_err(e)?
+                        .label(s.name.clone())
+                        .legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2))
+                        });
+                    chart
+                        .draw_series(p.into_iter().map(|q| Circle::new(q, 3, c.filled())))
+                        .map_err(e)?;
+                }
+                chart
+                    .configure_series_labels()
+                    .background_style(WHITE.mix(0.8))
+                    .border_style(BLACK)
+                    .position(SeriesLabelPosition::UpperLeft)
+                    .draw()
+                    .map_err(e)?;
+            }
+            root.present().map_err(e)?;
+            Ok(())
+        };
+        draw().map_err(|m| EvalError::Upstream(format!("plotting scale: {m}")))?;
+    }
+    Ok(out)
+}

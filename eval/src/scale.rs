@@ -30,8 +30,7 @@
 
 use std::time::Instant;
 
-use planner::belief::Odometry as BeliefOdometry;
-use planner::explorer::{CycleInput, DecisionEvent, Explorer, ExplorerObserver, Motion, Status};
+use planner::explorer::{DecisionEvent, Explorer, ExplorerObserver};
 use qmap::dist::Dist;
 use qmap::qualmap::Source;
 use rand::SeedableRng;
@@ -40,9 +39,9 @@ use rand::seq::index::sample as sample_indices;
 use serde::{Deserialize, Serialize};
 
 use crate::error::EvalError;
-use crate::explore::{ExploreParams, core_params, observations, param_error, setup_for};
+use crate::explore::{ExploreParams, core_params, param_error, setup_for};
 use crate::record::true_state;
-use crate::sim::{Command, Sim};
+use crate::sim::Sim;
 use crate::world::World;
 use crate::worldgen::{GenParams, MAX_SIZE, MIN_SIZE, WorldKind, generate_with};
 
@@ -210,38 +209,14 @@ pub fn run_scale(
     let mut ex =
         Explorer::new(setup_for(world), core_params(params), policy, seed).map_err(param_error)?;
     let mut timer = Timer { ms: Vec::new() };
-    let dt = params.sim.dt;
-    let (_, max_cycles) = ex.budget();
-    let mut motion = Motion::None;
-    let stop = loop {
-        let obs = observations(&sim.observe_landmarks());
-        let scan = sim.scan();
-        let out = ex.step_observed(
-            CycleInput {
-                motion,
-                observations: &obs,
-                scan: Some(&scan),
-                dt,
-            },
-            &mut timer,
-        )?;
-        if let Status::Done(r) = out.status {
-            break r;
-        }
-        if sim.ticks() > max_cycles + 10_000 {
-            return Err(EvalError::Upstream(
-                "the core kept running past its cycle budget".into(),
-            ));
-        }
-        let step = sim.step(Command {
-            v: out.command.v,
-            omega: out.command.omega,
-        });
-        motion = Motion::Odometry(BeliefOdometry {
-            ds: step.odometry.ds,
-            dtheta: step.odometry.dtheta,
-        });
-    };
+    let stop = crate::explore::drive(
+        &mut sim,
+        &mut ex,
+        &mut timer,
+        params.sim.dt,
+        |_, _| {},
+        |_| Ok(()),
+    )?;
     ex.propagate()?;
     let wall_s = started.elapsed().as_secs_f64();
     let peak = peak_memory_mb();
@@ -356,108 +331,6 @@ pub fn fit_exponent(points: &[(f64, f64)]) -> Option<f64> {
     }
     let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
     Some(sxy / sxx)
-}
-
-/// One line of the scale plot: a name and `(n, value)` points.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ScaleSeries {
-    /// Legend.
-    pub name: String,
-    /// `(n, value)`, ascending `n`.
-    pub points: Vec<(f64, f64)>,
-}
-
-/// The scale plot as SVG: decision time (ms) and peak memory (MB) against the number of
-/// landmarks, both on log axes, one line per series; `title` carries the fitted
-/// exponents. `O(points)`.
-pub fn scale_svg(
-    time: &[ScaleSeries],
-    memory: &[ScaleSeries],
-    title: &str,
-) -> Result<String, EvalError> {
-    use plotters::prelude::*;
-    let mut out = String::new();
-    {
-        let root = SVGBackend::with_string(&mut out, (1000, 430)).into_drawing_area();
-        let draw = || -> Result<(), String> {
-            let e = |x: DrawingAreaErrorKind<std::io::Error>| x.to_string();
-            root.fill(&WHITE).map_err(e)?;
-            let root = root.titled(title, ("sans-serif", 16)).map_err(e)?;
-            let panels = root.split_evenly((1, 2));
-            let colours = [
-                RGBColor(31, 119, 180),
-                RGBColor(214, 39, 40),
-                RGBColor(44, 160, 44),
-                RGBColor(148, 103, 189),
-                RGBColor(255, 127, 14),
-                RGBColor(23, 190, 207),
-            ];
-            for (pi, (area, series)) in panels.iter().zip([time, memory]).enumerate() {
-                let pts = series.iter().flat_map(|s| s.points.iter().copied());
-                let (mut x0, mut x1, mut y0, mut y1) = (f64::MAX, 0.0f64, f64::MAX, 0.0f64);
-                for (x, y) in pts.filter(|p| p.0 > 0.0 && p.1 > 0.0) {
-                    x0 = x0.min(x);
-                    x1 = x1.max(x);
-                    y0 = y0.min(y);
-                    y1 = y1.max(y);
-                }
-                if x1 <= 0.0 {
-                    (x0, x1, y0, y1) = (1.0, 10.0, 1.0, 10.0);
-                }
-                let label = if pi == 0 {
-                    "decision time (ms)"
-                } else {
-                    "peak memory (MB)"
-                };
-                let mut chart = ChartBuilder::on(area)
-                    .margin(12)
-                    .x_label_area_size(35)
-                    .y_label_area_size(55)
-                    .caption(label, ("sans-serif", 14))
-                    .build_cartesian_2d(
-                        (x0 * 0.8..x1 * 1.25).log_scale(),
-                        (y0 * 0.5..y1 * 2.0).log_scale(),
-                    )
-                    .map_err(e)?;
-                chart
-                    .configure_mesh()
-                    .x_desc("landmarks")
-                    .y_desc(label)
-                    .draw()
-                    .map_err(e)?;
-                for (k, s) in series.iter().enumerate() {
-                    let c = colours[k % colours.len()];
-                    let p: Vec<(f64, f64)> = s
-                        .points
-                        .iter()
-                        .copied()
-                        .filter(|p| p.0 > 0.0 && p.1 > 0.0)
-                        .collect();
-                    chart
-                        .draw_series(LineSeries::new(p.clone(), c.stroke_width(2)))
-                        .map_err(e)?
-                        .label(s.name.clone())
-                        .legend(move |(x, y)| {
-                            PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2))
-                        });
-                    chart
-                        .draw_series(p.into_iter().map(|q| Circle::new(q, 3, c.filled())))
-                        .map_err(e)?;
-                }
-                chart
-                    .configure_series_labels()
-                    .background_style(WHITE.mix(0.8))
-                    .border_style(BLACK)
-                    .position(SeriesLabelPosition::UpperLeft)
-                    .draw()
-                    .map_err(e)?;
-            }
-            root.present().map_err(e)?;
-            Ok(())
-        };
-        draw().map_err(|m| EvalError::Upstream(format!("plotting scale: {m}")))?;
-    }
-    Ok(out)
 }
 
 #[cfg(test)]

@@ -289,17 +289,18 @@ struct TripletTrack {
     seed: u64,
 }
 
-/// Farthest-point sample of at most `k` pool entries (first entry first), returned in
-/// pool order. `O(k · n)`.
-fn farthest_points(pool: &[Pooled], k: usize) -> Vec<usize> {
-    if pool.is_empty() || k == 0 {
+/// Farthest-point sample of at most `k` of `items` by their planar position `xy`: the
+/// first item, then repeatedly the one farthest from those chosen (ties to the earlier
+/// one, items at distance 0 never), returned in input order. `O(k · n)`.
+pub fn farthest_point_sample<T>(items: &[T], k: usize, xy: impl Fn(&T) -> [f64; 2]) -> Vec<usize> {
+    if items.is_empty() || k == 0 {
         return Vec::new();
     }
-    let d2 =
-        |a: &Pooled, b: &Pooled| (a.pose[0] - b.pose[0]).powi(2) + (a.pose[1] - b.pose[1]).powi(2);
+    let pts: Vec<[f64; 2]> = items.iter().map(xy).collect();
+    let d2 = |a: &[f64; 2], b: &[f64; 2]| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
     let mut chosen = vec![0];
-    let mut near: Vec<f64> = pool.iter().map(|p| d2(p, &pool[0])).collect();
-    while chosen.len() < k.min(pool.len()) {
+    let mut near: Vec<f64> = pts.iter().map(|p| d2(p, &pts[0])).collect();
+    while chosen.len() < k.min(pts.len()) {
         let mut best = None;
         let mut bd = 0.0;
         for (i, &d) in near.iter().enumerate() {
@@ -310,12 +311,18 @@ fn farthest_points(pool: &[Pooled], k: usize) -> Vec<usize> {
         }
         let Some(b) = best else { break };
         chosen.push(b);
-        for (i, p) in pool.iter().enumerate() {
-            near[i] = near[i].min(d2(p, &pool[b]));
+        for (i, p) in pts.iter().enumerate() {
+            near[i] = near[i].min(d2(p, &pts[b]));
         }
     }
     chosen.sort_unstable();
     chosen
+}
+
+/// Farthest-point sample of at most `k` pool entries by pose position (first entry
+/// first), returned in pool order. `O(k · n)`.
+fn farthest_points(pool: &[Pooled], k: usize) -> Vec<usize> {
+    farthest_point_sample(pool, k, |p| [p.pose[0], p.pose[1]])
 }
 
 /// The estimator input of the chosen views: azimuths, and the heading to the next chosen

@@ -14,7 +14,8 @@ use std::path::PathBuf;
 
 use super::explore::{load_params, prepare_out_dir};
 use super::{CliError, CliResult, emit_json};
-use eval::scale::{ScaleRun, ScaleSeries, fit_exponent, run_scale, scale_svg, world_for};
+use eval::plot::{ScaleSeries, scale_svg};
+use eval::scale::{ScaleRun, fit_exponent, run_scale, world_for};
 use eval::worldgen::WorldKind;
 use serde::Serialize;
 
