@@ -43,11 +43,19 @@
 //! the odometry noise model (`k_θθ·Σ|Δθ| + k_θs·Σ|Δs|`, exact for the heading) grows by at
 //! most `max_heading_sd_deg` from the window's first view. Of the windows starting at (up
 //! to 64 of) the triplet's views, the one with the most views at least `min_baseline_m`
-//! apart is used, and from it at most `max_views` by farthest-point sampling, in time
-//! order. With ground-truth poses the whole log is one window. Methods:
+//! apart (1 m for the chain methods, 0.25 m for `posed`) is used, and from it at most
+//! `max_views` by farthest-point sampling, in time order. With ground-truth poses the
+//! whole log is one window. Methods:
 //! - `fast` / `full`: `qmap::estimate` (the seed's chain, geometry only / with noise
 //!   draws) on the azimuths and the heading of each move to the next chosen view, in the
-//!   camera frame, from the integrated poses (bearings only);
+//!   camera frame, from the integrated poses (bearings only). The direction of a move
+//!   comes from dead reckoning between its two views, so its noise is the odometry's: the
+//!   chain's heading noise σψ is `heading_noise_deg` and the largest standard deviation
+//!   of a move's direction under `odom` added in quadrature (first order:
+//!   `uᵀΣu`, `Σ` the covariance of the pose at the move's end given its start, `u` the
+//!   gradient of the direction, `(−d_y, d_x)/|d|²` for the move `d`). Inside a window of
+//!   8° of heading drift this is a few degrees (median about 6° on the synthetic logs), not
+//!   the 2° of a single move;
 //! - `posed`: `qmap::refine::refine_triplet_posed`, the explorer's estimator: the poses
 //!   as priors — the first chosen view known to `pose_floor_*`, every later one with the
 //!   covariance of the dead reckoning since the first (the odometry noise model `odom`
@@ -56,8 +64,10 @@
 //!
 //! `posed` is the default: on synthetic logs with MRCLAM-like noise (from
 //! [`export_synthetic`]) it is the best calibrated of the three, from bearings alone and
-//! more so with ranges; `fast` reaches the seed's medians but is overconfident (the
-//! README's real-data table has the figures).
+//! more so with ranges. The chain methods are overconfident on these logs even with
+//! ground-truth poses: the views of a ±35° camera are close together relative to the
+//! landmarks' distance, where the chain's folds and near-tangent intersections make the
+//! Laplace weights of `fast` too narrow (the README's real-data table has the figures).
 //!
 //! The *full map* puts every canonical triplet of the landmarks seen in views into a
 //! `qmap::graph::TripletGraph`, sets the estimated ones as observed and propagates
@@ -758,7 +768,10 @@ pub struct MrclamParams {
     pub poses: PoseSource,
     /// Bearing noise the estimator assumes (degrees).
     pub azimuth_noise_deg: f64,
-    /// Heading noise of a move the chain methods assume (degrees).
+    /// Heading noise of a move the chain methods assume (degrees), beyond the dead
+    /// reckoning's: with odometry poses the chain methods add, in quadrature, the largest
+    /// standard deviation of a move's direction under the odometry noise model `odom`
+    /// (see the module docs).
     pub heading_noise_deg: f64,
     /// Range noise `posed` assumes with ranges (m).
     pub range_noise_m: f64,
@@ -767,8 +780,12 @@ pub struct MrclamParams {
     /// Views one estimate uses at most; `None`: 4 for the chain methods (more views make
     /// the chain fail more often), 8 for `posed`.
     pub max_views: Option<usize>,
-    /// Minimum distance between the poses of two views of a triplet (m).
-    pub min_baseline_m: f64,
+    /// Minimum distance between the poses of two views of a triplet (m); `None`: 1 m for
+    /// the chain methods, 0.25 m for `posed`. The chain methods take the measured values
+    /// as the chain's backbone and are overconfident on views close together relative
+    /// to the landmarks' distance; 1 m was chosen on synthetic logs of other seeds than
+    /// the README reports (arena and field, seeds 21–24: ECE 0.16 → 0.08).
+    pub min_baseline_m: Option<f64>,
     /// A triplet's views come from one window of the log over which the dead-reckoned
     /// heading's standard deviation (from the odometry noise model `odom`, relative to the
     /// window's first view) stays below this (degrees); with ground-truth poses the whole
@@ -801,7 +818,7 @@ impl Default for MrclamParams {
             range_noise_m: 0.05,
             min_views: 3,
             max_views: None,
-            min_baseline_m: 0.25,
+            min_baseline_m: None,
             max_heading_sd_deg: 8.0,
             odom: EXPORT_ODOM,
             pose_floor_m: 0.01,
@@ -823,12 +840,21 @@ impl MrclamParams {
         })
     }
 
+    /// The minimum baseline between two views (`min_baseline_m` or the method's
+    /// default).
+    pub fn baseline(&self) -> f64 {
+        self.min_baseline_m.unwrap_or(match self.method {
+            MrclamMethod::Fast | MrclamMethod::Full => 1.0,
+            MrclamMethod::Posed => 0.25,
+        })
+    }
+
     /// Check every field, naming the first bad one.
     pub fn validate(&self) -> Result<(), EvalError> {
         for (f, v) in [
             ("azimuth_noise_deg", self.azimuth_noise_deg),
             ("heading_noise_deg", self.heading_noise_deg),
-            ("min_baseline_m", self.min_baseline_m),
+            ("min_baseline_m", self.baseline()),
             ("max_heading_sd_deg", self.max_heading_sd_deg),
             ("pose_floor_m", self.pose_floor_m),
             ("pose_floor_deg", self.pose_floor_deg),
@@ -991,6 +1017,14 @@ pub struct TripletResult {
     pub p: Option<Vec<f64>>,
     /// The true state.
     pub truth: u8,
+    /// The chain methods' fallback, when they could not explain the views as given.
+    pub fallback: Option<qmap::estimate::Fallback>,
+    /// The heading noise the estimator assumed (degrees; see `MrclamParams`).
+    pub heading_noise_deg: f64,
+    /// The views as the estimator got them (azimuths of A, B, C and the heading of the
+    /// move to the next view, camera frame, radians): the input of `qexplore triplet
+    /// estimate`.
+    pub input: Vec<View>,
 }
 
 /// The seed's MRCLAM table for one robot, with context.
@@ -1042,6 +1076,7 @@ fn choose_views(
     windowed: bool,
 ) -> Vec<usize> {
     let limit = p.max_heading_sd_deg.to_radians().powi(2);
+    let baseline = p.baseline();
     let step = seen.len().div_ceil(MAX_WINDOW_STARTS).max(1);
     let mut best: Vec<usize> = Vec::new();
     for s in (0..seen.len()).step_by(step) {
@@ -1054,7 +1089,7 @@ fn choose_views(
             }
             let far = pool.iter().all(|&j| {
                 let q = &views[j].pose;
-                (q[0] - v.pose[0]).hypot(q[1] - v.pose[1]) >= p.min_baseline_m
+                (q[0] - v.pose[0]).hypot(q[1] - v.pose[1]) >= baseline
             });
             if far {
                 pool.push(i);
@@ -1077,7 +1112,58 @@ fn choose_views(
         .collect()
 }
 
-/// Estimate one triplet from its chosen views. `None` when the estimator refuses.
+/// The noise the chain methods assume for one triplet's views: the bearings'
+/// `azimuth_noise_deg`, and as the heading noise σψ of every move the root sum of squares
+/// of `heading_noise_deg` and the largest standard deviation, over the moves, of the
+/// move's direction as dead reckoning gives it. The direction of the move from view `i`
+/// to view `i + 1` in camera `i`'s frame depends only on the odometry between the two
+/// (the error of the pose at `i` cancels); with `Σ` the covariance of the pose at `i + 1`
+/// given the pose at `i` ([`DeadReckoning::relative_cov`]) and `d` the move, its variance
+/// is `uᵀΣu` with `u = (−d_y, d_x)/|d|²` (first order). Without dead reckoning
+/// (ground-truth poses) σψ is `heading_noise_deg`. `O(rows between the first and last
+/// view)`.
+fn chain_noise(
+    chosen: &[usize],
+    views: &[ViewFrame],
+    dr: Option<&DeadReckoning>,
+    p: &MrclamParams,
+) -> Noise {
+    let mut var = p.heading_noise_deg.to_radians().powi(2);
+    if let Some(d) = dr
+        && matches!(p.method, MrclamMethod::Fast | MrclamMethod::Full)
+    {
+        let mut worst = 0.0f64;
+        for w in chosen.windows(2) {
+            let (a, b) = (&views[w[0]], &views[w[1]]);
+            let (dx, dy) = (b.pose[0] - a.pose[0], b.pose[1] - a.pose[1]);
+            let r2 = dx * dx + dy * dy;
+            if r2 <= 0.0 {
+                continue;
+            }
+            let c = d.relative_cov(a.t, b.t, &p.odom);
+            let u = [-dy / r2, dx / r2];
+            let v = u[0] * u[0] * c[0][0] + 2.0 * u[0] * u[1] * c[0][1] + u[1] * u[1] * c[1][1];
+            worst = worst.max(v);
+        }
+        var += worst;
+    }
+    Noise {
+        azimuth: p.azimuth_noise_deg.to_radians(),
+        heading: var.sqrt(),
+    }
+}
+
+/// One triplet's estimate with what went into it.
+struct Estimated {
+    /// The views as the estimator got them.
+    views: Vec<View>,
+    /// The heading noise assumed (degrees).
+    heading_noise_deg: f64,
+    /// The distribution and the chain's fallback; `None` when the estimator refused.
+    result: Option<(Dist, Option<qmap::estimate::Fallback>)>,
+}
+
+/// Estimate one triplet from its chosen views.
 fn estimate_triplet(
     id: TripletId,
     chosen: &[usize],
@@ -1085,8 +1171,8 @@ fn estimate_triplet(
     dr: Option<&DeadReckoning>,
     p: &MrclamParams,
     seed: u64,
-) -> Option<Dist> {
-    let noise = Noise::from_deg(p.azimuth_noise_deg, p.heading_noise_deg);
+) -> Estimated {
+    let noise = chain_noise(chosen, views, dr, p);
     let vs: Vec<View> = chosen
         .iter()
         .enumerate()
@@ -1111,9 +1197,14 @@ fn estimate_triplet(
             } else {
                 ChainMethod::Full
             };
-            qmap::estimate::estimate(&vs, m, noise, &EstimatorParams::default(), seed)
+            let e = qmap::estimate::estimate(&vs, m, noise, &EstimatorParams::default(), seed)
                 .ok()
-                .map(|e| e.distribution)
+                .map(|e| (e.distribution, e.fallback));
+            Estimated {
+                views: vs,
+                heading_noise_deg: noise.heading.to_degrees(),
+                result: e,
+            }
         }
         MrclamMethod::Posed => {
             let t0 = views[chosen[0]].t;
@@ -1139,7 +1230,7 @@ fn estimate_triplet(
                     .map(|&i| id.map(|s| views[i].obs[&s].1))
                     .collect()
             });
-            refine_triplet_posed(
+            let e = refine_triplet_posed(
                 &vs,
                 &priors,
                 ranges.as_deref(),
@@ -1149,7 +1240,12 @@ fn estimate_triplet(
                 seed,
             )
             .ok()
-            .map(|r| r.distribution)
+            .map(|r| (r.distribution, None));
+            Estimated {
+                views: vs,
+                heading_noise_deg: noise.heading.to_degrees(),
+                result: e,
+            }
         }
     }
 }
@@ -1259,36 +1355,38 @@ pub fn evaluate(
         .filter(|(_, c)| c.len() >= params.min_views)
         .collect();
     let dr_ref = (params.poses == PoseSource::Odometry).then_some(&dr);
-    let estimates: Vec<(TripletId, usize, Option<Dist>)> = jobs
+    let estimates: Vec<(TripletId, usize, Estimated)> = jobs
         .par_iter()
         .map(|(id, chosen)| {
             let seed = qmap::estimate::mix_seed(
                 params.seed,
                 (id[0] as u64) << 42 | (id[1] as u64) << 21 | id[2] as u64,
             );
-            (
-                *id,
-                chosen.len(),
-                estimate_triplet(*id, chosen, &views, dr_ref, params, seed),
-            )
+            let e = estimate_triplet(*id, chosen, &views, dr_ref, params, seed);
+            (*id, chosen.len(), e)
         })
         .collect();
     let mut observed_items = Vec::with_capacity(estimates.len());
     let mut uniform_items = Vec::with_capacity(estimates.len());
     let mut failures = 0;
     let mut per_triplet = Vec::with_capacity(estimates.len());
-    for (id, n, d) in &estimates {
+    for (id, n, est) in &estimates {
         let g = truth_of(*id)?;
+        let e = &est.result;
+        let d = e.as_ref().map(|e| &e.0);
         if d.is_none() {
             failures += 1;
         }
-        observed_items.push((d.clone().unwrap_or_else(Dist::uniform), g));
+        observed_items.push((d.cloned().unwrap_or_else(Dist::uniform), g));
         uniform_items.push((Dist::uniform(), g));
         per_triplet.push(TripletResult {
             id: *id,
             views: *n,
-            p: d.as_ref().map(|d| d.probs().to_vec()),
+            p: d.map(|d| d.probs().to_vec()),
             truth: g.number(),
+            fallback: e.as_ref().and_then(|e| e.1),
+            heading_noise_deg: est.heading_noise_deg,
+            input: est.views.clone(),
         });
     }
     let composed = if params.compose && !estimates.is_empty() {
@@ -1302,8 +1400,8 @@ pub fn evaluate(
                 }
             }
         }
-        for (id, _, d) in &estimates {
-            if let Some(d) = d {
+        for (id, _, est) in &estimates {
+            if let Some((d, _)) = &est.result {
                 graph.observe(*id, Some(d.clone())).map_err(up)?;
             }
         }
