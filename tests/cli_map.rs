@@ -207,3 +207,65 @@ fn landmarks_and_start_override_a_json_world() {
         &["--start", "not inside the bounds"],
     );
 }
+
+/// The map `explore` writes (`DIR/map.yaml` + `DIR/map.pgm`, the robot's own map) loads
+/// back as `--world`, and a plan on it from the start along the scanned corridor
+/// succeeds.
+#[test]
+fn the_map_explore_writes_reloads_and_plans() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("run");
+    let o = out.to_str().unwrap();
+    run_ok(
+        &[
+            "explore",
+            "--world",
+            "office",
+            "--seed",
+            "1",
+            "--max-steps",
+            "6",
+            "--out",
+            o,
+        ],
+        "",
+    );
+    let rec: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("run.json")).unwrap()).unwrap();
+    let traj = rec["trajectory"].as_array().unwrap();
+    let at = |p: &serde_json::Value| format!("{},{}", p[0], p[1]);
+    // From the start to a corridor point the run scanned (7.7, 4.5). The robot's map is
+    // conservative: its free cells are the 0.2 m coverage cells the scanner swept, so a
+    // door narrows by up to 0.2 m on each side and a plan through one can fail.
+    let (from, to) = (at(&traj[0]), "7.7,4.5".to_string());
+    let yaml = out.join("map.yaml");
+    let v = run_ok(
+        &[
+            "plan",
+            "--world",
+            yaml.to_str().unwrap(),
+            "--from",
+            &from,
+            "--to",
+            &to,
+        ],
+        "",
+    );
+    assert!(v["path"].as_array().unwrap().len() >= 2, "{v}");
+    // And it is a world for `explore` too.
+    let start = format!("{from},0");
+    run_ok(
+        &[
+            "explore",
+            "--world",
+            yaml.to_str().unwrap(),
+            "--start",
+            &start,
+            "--max-steps",
+            "2",
+            "--out",
+            dir.path().join("again").to_str().unwrap(),
+        ],
+        "",
+    );
+}

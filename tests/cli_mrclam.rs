@@ -238,3 +238,107 @@ malformed!(
     "6 1.0 2.0 0.001 0.001",
     "landmark 6 listed twice"
 );
+malformed!(
+    measurement_wrong_column_count,
+    "Robot1_Measurement.dat",
+    3,
+    "1248272262.255 63 1.0",
+    "expected 4 columns"
+);
+malformed!(
+    odometry_not_finite,
+    "Robot1_Odometry.dat",
+    10,
+    "1248272262.105 inf 0.0",
+    "column 2 (v): `inf` is not a finite number"
+);
+malformed!(
+    groundtruth_not_a_number,
+    "Robot1_Groundtruth.dat",
+    2,
+    "1248272262.104 1.0 two 0.0",
+    "column 3 (y): `two` is not a number"
+);
+malformed!(
+    groundtruth_time_goes_back,
+    "Robot1_Groundtruth.dat",
+    2,
+    "1000.0 1.0 2.0 0.0",
+    "goes back"
+);
+malformed!(
+    barcodes_wrong_column_count,
+    "Barcodes.dat",
+    0,
+    "1 5 7",
+    "expected 2 columns"
+);
+malformed!(
+    barcodes_subject_not_an_integer,
+    "Barcodes.dat",
+    0,
+    "-1 5",
+    "(subject): -1 is not a non-negative integer"
+);
+malformed!(
+    landmark_wrong_column_count,
+    "Landmark_Groundtruth.dat",
+    0,
+    "6 1.0 2.0 0.001",
+    "expected 5 columns"
+);
+malformed!(
+    landmark_not_a_number,
+    "Landmark_Groundtruth.dat",
+    0,
+    "6 1.0 y 0.001 0.001",
+    "column 3 (y): `y` is not a number"
+);
+
+/// Faults of a whole file (no line to name) exit 2 naming the file and the fault.
+#[test]
+fn file_faults_name_the_file() {
+    let copy = || {
+        let dir = tempfile::tempdir().unwrap();
+        for e in std::fs::read_dir(fixture()).unwrap() {
+            let e = e.unwrap();
+            std::fs::copy(e.path(), dir.path().join(e.file_name())).unwrap();
+        }
+        dir
+    };
+    let check = |dir: &Path, what: &[&str]| {
+        let out = run(&["mrclam", "--dir", dir.to_str().unwrap()], "");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{err}");
+        for w in what {
+            assert!(err.contains(w), "wanted `{w}` in: {err}");
+        }
+        assert_eq!(err.lines().count(), 1, "one line on stderr: {err}");
+    };
+    // A missing file.
+    let d = copy();
+    std::fs::remove_file(d.path().join("Barcodes.dat")).unwrap();
+    check(d.path(), &["Barcodes.dat", "cannot read"]);
+    let d = copy();
+    std::fs::remove_file(d.path().join("Robot1_Measurement.dat")).unwrap();
+    check(d.path(), &["Robot1_Measurement.dat", "cannot read"]);
+    // Only the header: no barcodes; a single odometry row.
+    let d = copy();
+    let head = |name: &str, keep: usize| {
+        let p = d.path().join(name);
+        let t = std::fs::read_to_string(&p).unwrap();
+        let lines: Vec<&str> = t.lines().take(keep).collect();
+        std::fs::write(&p, lines.join("\n") + "\n").unwrap();
+    };
+    head("Barcodes.dat", 4);
+    check(d.path(), &["Barcodes.dat", "no barcodes"]);
+    let d = copy();
+    let p = d.path().join("Robot1_Odometry.dat");
+    let t = std::fs::read_to_string(&p).unwrap();
+    let lines: Vec<&str> = t.lines().take(5).collect();
+    std::fs::write(&p, lines.join("\n") + "\n").unwrap();
+    check(
+        d.path(),
+        &["Robot1_Odometry.dat", "needs at least 2 odometry rows"],
+    );
+}

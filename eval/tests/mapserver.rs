@@ -328,3 +328,154 @@ fn landmarks_drawn_into_a_map_hide_them_until_cleared() {
         "{e}"
     );
 }
+
+/// Explore a map_server map made from built-in world `name` at 0.05 m cells and the
+/// JSON world itself with the same seeds: the map run has 0 collisions, audited with exact
+/// geometry against the JSON world's *original* polygons (not the raster the run drove
+/// in), and sees the same landmarks as the JSON world's run, within one.
+fn explore_map_like_world(names: &[&str], seeds: &[u64], max_steps: Option<usize>) {
+    use eval::explore::{ExploreParams, PolicyKind, run_exploration};
+    use eval::sim::audit_collisions;
+    let mut params = ExploreParams::default();
+    params.core.max_steps = max_steps;
+    for &name in names {
+        let json = World::builtin(name).unwrap();
+        let dir = scratch(&format!("accept-{name}"));
+        let yaml = dir.join("map.yaml");
+        write_map_server(&yaml, &OccupancyRaster::from_world(&json, 0.05).unwrap()).unwrap();
+        let lms = dir.join("landmarks.json");
+        std::fs::write(&lms, landmarks_json(&json)).unwrap();
+        let map = map_world(&yaml, Some(&lms), json.start).unwrap();
+        for &seed in seeds {
+            let on_map =
+                run_exploration(&map, PolicyKind::Nbv, seed, &params, &mut |_| {}).unwrap();
+            let audited = audit_collisions(&json, &on_map.trajectory_poses());
+            assert!(
+                audited.is_empty() && on_map.collisions == 0,
+                "{name} seed {seed}: {} colliding ticks against the polygons (first {:?}), {} in the raster",
+                audited.len(),
+                audited.first(),
+                on_map.collisions
+            );
+            let on_json =
+                run_exploration(&json, PolicyKind::Nbv, seed, &params, &mut |_| {}).unwrap();
+            let (a, b) = (
+                on_map.landmarks_observed.len(),
+                on_json.landmarks_observed.len(),
+            );
+            assert!(
+                a.abs_diff(b) <= 1,
+                "{name} seed {seed}: {a} landmarks seen on the map, {b} in the JSON world"
+            );
+            eprintln!(
+                "{name} seed {seed}: map run {:.1} m, {a} landmarks, 0 collisions (audited on the polygons); JSON run {:.1} m, {b} landmarks",
+                on_map.path_length, on_json.path_length
+            );
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
+/// The faults of both formats not covered above, one case each: a YAML syntax error
+/// (named with its line), a PNG that is not one, an unsupported image kind, an empty
+/// image field, a non-finite origin, a threshold outside [0, 1], a start whose robot disc
+/// overlaps an occupied cell, and a landmark centre in an occupied cell.
+#[test]
+fn every_other_fault_names_the_file_and_the_fault() {
+    let dir = scratch("faults2");
+    let read = |name: &str, text: &str| {
+        read_map_server(&write(&dir, name, text.as_bytes()))
+            .unwrap_err()
+            .to_string()
+    };
+    // YAML syntax: the parser's position (line 2) is in the message.
+    let e = read(
+        "syntax.yaml",
+        "image: m.pgm\nresolution: [0.05\norigin: [0, 0, 0]\n",
+    );
+    assert!(
+        e.contains("syntax.yaml: not a map_server YAML") && e.contains("line"),
+        "{e}"
+    );
+    // A PNG that is not one.
+    write(&dir, "bad.png", b"\x89PNG\r\n\x1a\nnot really");
+    let e = read("png.yaml", &YAML.replace("m.pgm", "bad.png"));
+    assert!(e.contains("bad.png: unreadable image"), "{e}");
+    // An image format that is neither PGM nor PNG.
+    write(&dir, "m.bmp", b"BM not an image");
+    let e = read("bmp.yaml", &YAML.replace("m.pgm", "m.bmp"));
+    assert!(
+        e.contains("m.bmp: unreadable image (PGM P2/P5 or PNG)"),
+        "{e}"
+    );
+    // Empty image field, non-finite origin, threshold out of range.
+    let e = read("empty.yaml", &YAML.replace("image: m.pgm", "image: \"\""));
+    assert!(e.contains("empty.yaml: image: is empty"), "{e}");
+    let e = read("origin.yaml", &YAML.replace("[-1.0, 2.0", "[.nan, 2.0"));
+    assert!(e.contains("origin.yaml: ") && e.contains("line 3"), "{e}");
+    let e = read("origin2.yaml", &YAML.replace("[-1.0, 2.0", "[west, 2.0"));
+    assert!(
+        e.contains("origin2.yaml: origin[0]: expected a finite number"),
+        "{e}"
+    );
+    let e = read(
+        "thresh.yaml",
+        &YAML.replace("occupied_thresh: 0.65", "occupied_thresh: 1.5"),
+    );
+    assert!(
+        e.contains("thresh.yaml: occupied_thresh: must be in [0, 1]"),
+        "{e}"
+    );
+    // 4 × 1 cells of 0.5 m: occupied, free, free, free (x from -1 to 1, y 2 to 2.5).
+    write(&dir, "m.pgm", b"P5\n4 1\n255\n\x00\xfe\xfe\xfe");
+    let y = write(&dir, "m.yaml", YAML.as_bytes());
+    // The start is in a free cell but the robot disc (0.2 m) reaches the occupied one.
+    let e = map_world(
+        &y,
+        None,
+        Pose {
+            x: -0.4,
+            y: 2.25,
+            theta: 0.0,
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("m.yaml: start") && e.contains("pixel"), "{e}");
+    // A landmark centred in the occupied cell.
+    let l = write(
+        &dir,
+        "l.json",
+        b"[{\"id\": 1, \"x\": -0.75, \"y\": 2.25, \"radius\": 0.05}]",
+    );
+    let e = map_world(
+        &y,
+        Some(&l),
+        Pose {
+            x: 0.75,
+            y: 2.25,
+            theta: 0.0,
+        },
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("m.yaml: landmarks[0]") && e.contains("pixel"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// [`explore_map_like_world`] on one short run (the full acceptance below is heavy).
+#[test]
+fn a_map_of_a_builtin_world_explores_like_the_world() {
+    explore_map_like_world(&["office"], &[1], Some(4));
+}
+
+/// The acceptance, whole runs on office, arena and field, seeds 1–3; run with
+/// `cargo test --release -p eval map_acceptance -- --ignored --nocapture`.
+#[test]
+#[ignore = "whole explorations: minutes in a debug build"]
+fn map_acceptance_on_the_builtin_worlds() {
+    explore_map_like_world(&["office", "arena", "field"], &[1, 2, 3], None);
+}
