@@ -1,0 +1,283 @@
+//! The seed's single best-first passes: [`greedy`] on distributions and [`decay`] on
+//! scalar composition levels.
+//!
+//! Both share one scaffolding ([`best_first`]): observed variables are finished; every
+//! factor holding at least one finished variable proposes a candidate (a score) for each
+//! of its unfinished variables; the best candidate is committed and never revisited, and
+//! only the factors touching the committed variable are re-scored. The queue is a binary
+//! heap with lazy invalidation: each slot `factor·3 + position` remembers the score of its
+//! latest candidate, and a popped candidate whose score no longer matches is stale.
+
+use std::collections::BinaryHeap;
+
+use serde::{Deserialize, Serialize};
+
+use super::{Marginals, Model, isc_of, normalize};
+use crate::error::QmapError;
+
+/// Heap key of a candidate: score bits (non-negative f64 bits order like the values),
+/// then the lowest variable, then the lowest slot `factor·3 + position` first.
+#[inline]
+fn cand_key(score: f64, var: u32, slot: u32) -> u128 {
+    let sc = if score > 0.0 { score } else { 0.0 };
+    ((sc.to_bits() as u128) << 64) | (((!var) as u128) << 32) | ((!slot) as u128)
+}
+
+#[inline]
+fn cand_unpack(key: u128) -> (u64, usize, usize) {
+    (
+        (key >> 64) as u64,
+        !((key >> 32) as u32) as usize,
+        !(key as u32) as usize,
+    )
+}
+
+/// A slot score that never matches a real one (scores are finite, ≥ 0).
+const NO_SCORE: u64 = u64::MAX;
+
+fn check_slots(model: &Model) -> Result<(), QmapError> {
+    if model.factors.len() >= (u32::MAX / 3) as usize || model.num_vars() >= u32::MAX as usize {
+        return Err(QmapError::InvalidModel(format!(
+            "too many factors ({}) or variables ({}) for the candidate queue",
+            model.factors.len(),
+            model.num_vars()
+        )));
+    }
+    Ok(())
+}
+
+/// What a best-first pass computes: the score of a candidate and what committing it does.
+trait Pass {
+    /// Score of the candidate that factor `f` proposes for its variable at `pos`, given
+    /// the finished variables `done` (at least one variable of `f` is finished); `None`
+    /// when it proposes nothing.
+    fn score(&mut self, model: &Model, f: usize, pos: usize, done: &[bool]) -> Option<f64>;
+
+    /// Commit the popped candidate of `slot` (score bits `bits`) to variable `v`, still
+    /// unfinished in `done`; `false` skips it (the variable stays unfinished).
+    fn commit(&mut self, model: &Model, v: usize, slot: usize, bits: u64, done: &[bool]) -> bool;
+}
+
+/// Re-score every unfinished variable of factor `f` (nothing when none of its variables
+/// is finished).
+fn push_factor(
+    model: &Model,
+    pass: &mut impl Pass,
+    f: usize,
+    done: &[bool],
+    slot_score: &mut [u64],
+    heap: &mut BinaryHeap<u128>,
+) {
+    let vars = model.factors[f].vars();
+    if !vars.iter().any(|&v| done[v as usize]) {
+        return;
+    }
+    for (pos, &v) in vars.iter().enumerate() {
+        if done[v as usize] {
+            continue;
+        }
+        let slot = f * 3 + pos;
+        match pass.score(model, f, pos, done) {
+            Some(score) => {
+                let key = cand_key(score, v, slot as u32);
+                slot_score[slot] = cand_unpack(key).0;
+                heap.push(key);
+            }
+            None => slot_score[slot] = NO_SCORE,
+        }
+    }
+}
+
+/// The shared best-first pass (see the module docs): commits candidates from the queue
+/// until it is empty, marking committed variables in `done`; returns the commit order.
+/// Ties go to the lowest variable index, then the lowest slot.
+///
+/// Complexity: each factor is re-scored at most once per finished variable it holds, so
+/// `O(F·c + F log F)` with `c` the cost of one score.
+fn best_first(
+    model: &Model,
+    pass: &mut impl Pass,
+    done: &mut [bool],
+) -> Result<Vec<usize>, QmapError> {
+    check_slots(model)?;
+    let (off, adj) = model.adjacency();
+    let mut slot_score = vec![NO_SCORE; model.factors.len() * 3];
+    let mut heap: BinaryHeap<u128> = BinaryHeap::new();
+    for f in 0..model.factors.len() {
+        push_factor(model, pass, f, done, &mut slot_score, &mut heap);
+    }
+    let mut order = Vec::new();
+    while let Some(key) = heap.pop() {
+        let (bits, v, slot) = cand_unpack(key);
+        if done[v] || slot_score[slot] != bits {
+            continue;
+        }
+        if !pass.commit(model, v, slot, bits, done) {
+            continue;
+        }
+        done[v] = true;
+        order.push(v);
+        for &g in &adj[off[v]..off[v + 1]] {
+            push_factor(model, pass, g as usize, done, &mut slot_score, &mut heap);
+        }
+    }
+    Ok(order)
+}
+
+/// The greedy pass on distributions: a candidate is the normalised message of the factor
+/// from its finished variables' marginals (unfinished ones uniform), scored by its ISC.
+struct Greedy {
+    marg: Vec<Vec<f64>>,
+    buf: Vec<f64>,
+}
+
+impl Greedy {
+    /// Evaluate the candidate of `(f, pos)` into `buf`; its ISC, or `None` when the
+    /// message is zero.
+    fn eval(&mut self, model: &Model, f: usize, pos: usize, done: &[bool]) -> Option<f64> {
+        let fac = &model.factors[f];
+        let pot = &model.potentials[fac.potential as usize];
+        let mut inputs: [Option<&[f64]>; 3] = [None, None, None];
+        for (q, &v) in fac.vars().iter().enumerate() {
+            if q != pos && done[v as usize] {
+                inputs[q] = Some(&self.marg[v as usize]);
+            }
+        }
+        pot.message_unchecked(&inputs[..fac.arity as usize], pos, &mut self.buf);
+        if normalize(&mut self.buf) > 0.0 {
+            Some(isc_of(&self.buf))
+        } else {
+            None
+        }
+    }
+}
+
+impl Pass for Greedy {
+    fn score(&mut self, model: &Model, f: usize, pos: usize, done: &[bool]) -> Option<f64> {
+        self.eval(model, f, pos, done)
+    }
+
+    fn commit(&mut self, model: &Model, v: usize, slot: usize, _bits: u64, done: &[bool]) -> bool {
+        if self.eval(model, slot / 3, slot % 3, done).is_none() {
+            return false;
+        }
+        self.marg[v].copy_from_slice(&self.buf);
+        true
+    }
+}
+
+/// The seed's greedy single pass (see the module docs).
+///
+/// Observed variables keep their priors; every other variable reached gets the committed
+/// candidate; unreachable ones stay uniform. Ties in ISC go to the lowest variable index,
+/// then the lowest factor index.
+///
+/// Complexity: each factor is re-evaluated at most once per finished variable it holds,
+/// so `O(F·c + F log F)` with `c` the cost of one message (`O(nnz)` with two known
+/// inputs, `O(n²)` with one).
+pub fn greedy(model: &Model) -> Result<Marginals, QmapError> {
+    let n = model.n;
+    let nv = model.num_vars();
+    let marg: Vec<Vec<f64>> = (0..nv)
+        .map(|v| model.priors[v].clone().unwrap_or_else(|| model.uniform()))
+        .collect();
+    let mut done: Vec<bool> = model.priors.iter().map(|p| p.is_some()).collect();
+    let mut pass = Greedy {
+        marg,
+        buf: vec![0.0; n],
+    };
+    let order = best_first(model, &mut pass, &mut done)?;
+    Ok(Marginals {
+        marginals: pass.marg,
+        order,
+        reached: done,
+        iterations: 0,
+        converged: true,
+    })
+}
+
+/// Output of the decay model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DecayLevels {
+    /// Composition level per variable (0 where unreachable).
+    pub level: Vec<f64>,
+    /// Commit order of the unobserved variables reached.
+    pub order: Vec<usize>,
+}
+
+/// The decay pass on scalars: a candidate's score is its composition level.
+struct Decay {
+    level: Vec<f64>,
+    alpha: f64,
+}
+
+impl Pass for Decay {
+    fn score(&mut self, model: &Model, f: usize, pos: usize, done: &[bool]) -> Option<f64> {
+        let alpha = self.alpha;
+        let fac = &model.factors[f];
+        let mut known = [0.0; 2];
+        let mut nk = 0;
+        for (q, &v) in fac.vars().iter().enumerate() {
+            if q != pos && done[v as usize] {
+                known[nk] = self.level[v as usize];
+                nk += 1;
+            }
+        }
+        match nk {
+            1 => Some((1.0 - alpha) * known[0]),
+            2 => Some((1.0 - alpha * alpha) * 0.5 * (known[0] + known[1])),
+            _ => None,
+        }
+    }
+
+    fn commit(
+        &mut self,
+        _model: &Model,
+        v: usize,
+        _slot: usize,
+        bits: u64,
+        _done: &[bool],
+    ) -> bool {
+        self.level[v] = f64::from_bits(bits);
+        true
+    }
+}
+
+/// The seed's composition level ("decay model"): observed variables start at
+/// `initial[v]` (normally their ISC); the greedy pass runs on scalars with
+/// `CL = (1−α)·CL_known` when one other variable of the factor is finished and
+/// `(1−α²)·(CL_1 + CL_2)/2` when both are (pairwise factors: `(1−α)·CL_other`).
+/// The seed uses `α = 0.5`. Ties go to the lowest variable index.
+///
+/// `initial` must have one entry per variable (`None` = unobserved), each finite and
+/// non-negative. Complexity `O(F log F)`.
+pub fn decay(model: &Model, initial: &[Option<f64>], alpha: f64) -> Result<DecayLevels, QmapError> {
+    let nv = model.num_vars();
+    if initial.len() != nv {
+        return Err(QmapError::InvalidModel(format!(
+            "decay model needs {nv} initial levels, got {}",
+            initial.len()
+        )));
+    }
+    if !(0.0..=1.0).contains(&alpha) {
+        return Err(QmapError::InvalidModel(format!(
+            "decay factor alpha must be in [0, 1], got {alpha}"
+        )));
+    }
+    if let Some(v) = initial
+        .iter()
+        .position(|x| x.is_some_and(|x| !x.is_finite() || x < 0.0))
+    {
+        return Err(QmapError::InvalidModel(format!(
+            "initial level of variable {v} must be finite and non-negative"
+        )));
+    }
+    let level: Vec<f64> = initial.iter().map(|x| x.unwrap_or(0.0)).collect();
+    let mut done: Vec<bool> = initial.iter().map(|x| x.is_some()).collect();
+    let mut pass = Decay { level, alpha };
+    let order = best_first(model, &mut pass, &mut done)?;
+    Ok(DecayLevels {
+        level: pass.level,
+        order,
+    })
+}
