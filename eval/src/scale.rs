@@ -181,8 +181,9 @@ pub fn reset_peak_memory() -> bool {
     }
 }
 
+/// The textbook median (mean of the two middle values for even counts; 0 when empty).
 fn median(v: &[f64]) -> f64 {
-    crate::bench::median(v).unwrap_or(0.0)
+    qmap::stats::median(v, qmap::stats::QuantileRule::Midpoint).unwrap_or(0.0)
 }
 
 /// Explore `world` with `policy` and `params` (its `max_steps` budget) and measure the run

@@ -101,6 +101,7 @@ pub mod perm;
 pub mod propagate;
 pub mod qualmap;
 pub mod refine;
+pub mod stats;
 #[cfg(feature = "testing")]
 pub mod testing;
 pub mod triplet_bench;

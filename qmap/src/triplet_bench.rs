@@ -7,6 +7,7 @@ use crate::error::QmapError;
 use crate::estimate::*;
 use crate::gold::{GoldParams, gold_posterior, tv};
 use crate::metrics::{Reliability, brier, log_score};
+use crate::stats::{QuantileRule, quantiles_in_place};
 use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
 use serde::{Deserialize, Serialize};
@@ -57,20 +58,11 @@ impl Default for BenchConfig {
     }
 }
 
-/// Quartiles `[p25, p50, p75]` (linear interpolation between order statistics).
+/// Quartiles `[p25, p50, p75]` of the finite values (linear interpolation between order
+/// statistics, [`QuantileRule::Linear`]); NaN when none is finite. `O(n log n)`.
 pub fn quartiles(values: &[f64]) -> [f64; 3] {
     let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
-    if v.is_empty() {
-        return [f64::NAN; 3];
-    }
-    v.sort_by(f64::total_cmp);
-    let q = |p: f64| {
-        let h = p * (v.len() - 1) as f64;
-        let lo = h.floor() as usize;
-        let hi = h.ceil() as usize;
-        v[lo] + (h - lo as f64) * (v[hi] - v[lo])
-    };
-    [q(0.25), q(0.5), q(0.75)]
+    quantiles_in_place(&mut v, [0.25, 0.5, 0.75], QuantileRule::Linear).unwrap_or([f64::NAN; 3])
 }
 
 /// Summary of one method over all trials.

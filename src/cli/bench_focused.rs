@@ -6,6 +6,7 @@ use super::{CliError, CliResult, emit_json};
 use planner::belief::OdometryNoise;
 use planner::focused::{RelaxationSettings, brute_force_select, greedy_select, relaxation_bound};
 use planner::focused_bench::{Calibration, collision_calibration, random_bearing_instance};
+use qmap::stats::{QuantileRule, quantiles_in_place};
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
 use serde::Serialize;
@@ -57,13 +58,9 @@ struct Out {
     seed: u64,
 }
 
+/// The `q`-quantile (nearest order statistic; sorts `v`; 0 when empty).
 fn pct(v: &mut [f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return 0.0;
-    }
-    v.sort_by(f64::total_cmp);
-    let i = ((v.len() - 1) as f64 * q).round() as usize;
-    v[i]
+    quantiles_in_place(v, [q], QuantileRule::Nearest).map_or(0.0, |[x]| x)
 }
 
 fn internal(e: planner::PlannerError) -> CliError {

@@ -7,6 +7,7 @@ use planner::Pose2;
 use planner::gain::GainStage;
 use planner::nbv::{NbvParams, decide};
 use planner::scenario::{Scenario, random_scenario, scenario_from};
+use qmap::stats::{QuantileRule, quantiles_in_place};
 use serde::Serialize;
 use std::path::PathBuf;
 
@@ -78,14 +79,15 @@ fn time_row(sc: &Scenario, repeats: usize, params: &NbvParams) -> Result<Row, Cl
         let d = decide(&ctx, &mut prm, &params).map_err(no_decision)?;
         times.push(d.elapsed_ms);
     }
-    times.sort_by(f64::total_cmp);
+    let [median_ms, max_ms] =
+        quantiles_in_place(&mut times, [0.5, 1.0], QuantileRule::Upper).unwrap_or([0.0; 2]);
     Ok(Row {
         landmarks: sc.landmarks.len(),
         triplets: first.triplets,
         candidates: first.candidates,
         reachable: first.reachable,
-        ms_per_decision: times[times.len() / 2],
-        ms_max: *times.last().unwrap_or(&0.0),
+        ms_per_decision: median_ms,
+        ms_max: max_ms,
         goal: first.goal.pose.xy(),
         goal_score: first.goal.score,
         goal_stage: first.goal.gain.stage,

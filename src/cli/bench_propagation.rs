@@ -14,6 +14,7 @@ use qmap::dist::Dist;
 use qmap::edc::{NUM_STATES, classify};
 use qmap::graph::{GraphParams, Method, TripletGraph, TripletId};
 use qmap::propagate::{BpParams, ExactParams, exact_cost, kl_divergence};
+use qmap::stats::{QuantileRule, quantiles_in_place};
 use rand::rngs::ChaCha8Rng;
 use rand::{RngExt, SeedableRng};
 use serde::Serialize;
@@ -85,13 +86,9 @@ struct Out {
     exact_scaling: Vec<ExactRow>,
 }
 
+/// Median, p90 and maximum (nearest order statistic; sorts `v`; zeros when empty).
 fn pct(v: &mut [f64]) -> [f64; 3] {
-    if v.is_empty() {
-        return [0.0; 3];
-    }
-    v.sort_by(f64::total_cmp);
-    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize];
-    [at(0.5), at(0.9), v[v.len() - 1]]
+    quantiles_in_place(v, [0.5, 0.9, 1.0], QuantileRule::Nearest).unwrap_or([0.0; 3])
 }
 
 fn median(v: &mut [f64]) -> f64 {

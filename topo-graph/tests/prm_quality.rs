@@ -67,6 +67,8 @@ pub fn ratios(pairs: usize, params: &PrmParams) -> Vec<(String, Vec<f64>)> {
     out
 }
 
+/// The upper median `v[n/2]`. The workspace's quantile helper is `qmap::stats`; topo-graph
+/// depends on no other workspace member (not even for tests), so it keeps this copy.
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
