@@ -2,6 +2,10 @@
 //! audit of a trajectory: closed-segment intersection, point/segment/polygon
 //! distances, even–odd point-in-polygon. Every function is `O(n)` in the number of
 //! polygon vertices (or `O(1)` for segments) and uses only `f64` arithmetic.
+//!
+//! These functions repeat on purpose what `topo_graph::geom` and `topo_graph::collision`
+//! compute for the planner (point–segment distance, point-in-polygon): the collision audit
+//! must not share code with the system it checks, so a fault there cannot hide itself.
 
 use nalgebra::{Point2, Vector2};
 

@@ -271,37 +271,27 @@ impl ClearanceGrid {
 /// Distance from `(x, y)` to the filled polygon `ring` (0 inside): the formulas of
 /// [`crate::geom::point_polygon_distance`] in plain `f64` arithmetic, which keeps the
 /// rasterisation fast in unoptimised builds. `O(P)`.
+///
+/// The world generator and the reachability grid are not the collision audit, so they
+/// use the shared plain-`f64` geometry of [`topo_graph::geom`].
 pub(crate) fn polygon_distance_xy(x: f64, y: f64, ring: &[[f64; 2]]) -> f64 {
     let n = ring.len();
-    let mut inside = false;
+    if n >= 3 && topo_graph::geom::point_in_polygon([x, y], ring) {
+        return 0.0;
+    }
     let mut d2 = f64::INFINITY;
-    let mut j = n - 1;
+    let mut j = n.wrapping_sub(1);
     for i in 0..n {
-        let [ax, ay] = ring[j];
-        let [bx, by] = ring[i];
-        if (by > y) != (ay > y) {
-            let cx = bx + (y - by) * (ax - bx) / (ay - by);
-            if x < cx {
-                inside = !inside;
-            }
-        }
-        d2 = d2.min(point_segment_dist2(x, y, [ax, ay], [bx, by]));
+        d2 = d2.min(point_segment_dist2(x, y, ring[j], ring[i]));
         j = i;
     }
-    if inside && n >= 3 { 0.0 } else { d2.sqrt() }
+    d2.sqrt()
 }
 
-/// Squared distance from `(x, y)` to the closed segment `ab`, in plain `f64`. `O(1)`.
+/// Squared distance from `(x, y)` to the closed segment `ab`
+/// ([`topo_graph::geom::point_segment_distance_squared`]). `O(1)`.
 pub(crate) fn point_segment_dist2(x: f64, y: f64, a: [f64; 2], b: [f64; 2]) -> f64 {
-    let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
-    let len2 = ex * ex + ey * ey;
-    let t = if len2 > 0.0 {
-        (((x - a[0]) * ex + (y - a[1]) * ey) / len2).clamp(0.0, 1.0)
-    } else {
-        0.0
-    };
-    let (dx, dy) = (x - (a[0] + t * ex), y - (a[1] + t * ey));
-    dx * dx + dy * dy
+    topo_graph::geom::point_segment_distance_squared([x, y], a, b)
 }
 
 /// Axis-aligned bounding box of a point set.

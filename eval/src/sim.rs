@@ -170,15 +170,7 @@ pub struct BearingObs {
 
 pub use topo_graph::scan::RangeScan;
 
-/// Wrap an angle to `(−π, π]`.
-pub fn wrap_angle(a: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    let mut r = a.rem_euclid(two_pi);
-    if r > std::f64::consts::PI {
-        r -= two_pi;
-    }
-    r
-}
+pub use topo_graph::geom::wrap_angle;
 
 /// The motion of one tick from `pose` under `cmd` (already clamped): the end pose,
 /// and the chord length (signed by the direction of travel).

@@ -43,15 +43,7 @@ impl Pose2 {
     }
 }
 
-/// Wrap an angle to (−π, π].
-pub fn wrap_angle(a: f64) -> f64 {
-    let two_pi = std::f64::consts::TAU;
-    let mut r = a.rem_euclid(two_pi);
-    if r > std::f64::consts::PI {
-        r -= two_pi;
-    }
-    r
-}
+pub use topo_graph::geom::wrap_angle;
 
 /// Euclidean distance of two points.
 pub fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -59,16 +51,11 @@ pub fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
 }
 
 /// Distance from `p` to the segment `a`–`b`, and the parameter t∈\[0,1\] of the nearest point.
+///
+/// The projection is [`topo_graph::geom::closest_on_segment`]; the distance is taken with
+/// `hypot`, as [`dist`].
 pub fn point_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> (f64, f64) {
-    let vx = b[0] - a[0];
-    let vy = b[1] - a[1];
-    let l2 = vx * vx + vy * vy;
-    let t = if l2 <= 0.0 {
-        0.0
-    } else {
-        (((p[0] - a[0]) * vx + (p[1] - a[1]) * vy) / l2).clamp(0.0, 1.0)
-    };
-    let q = [a[0] + t * vx, a[1] + t * vy];
+    let (q, t) = topo_graph::geom::closest_on_segment(p, a, b);
     (dist(p, q), t)
 }
 

@@ -38,7 +38,7 @@
 use crate::dist::Dist;
 use crate::edc::classify_frame;
 use crate::error::QmapError;
-use crate::estimate::{Noise, View};
+use crate::estimate::{Noise, View, wrap_angle as wrap};
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
@@ -47,14 +47,6 @@ use std::f64::consts::PI;
 
 const A: [f64; 2] = [0.0, 0.0];
 const B: [f64; 2] = [0.0, 1.0];
-
-fn wrap(x: f64) -> f64 {
-    let mut y = x.rem_euclid(2.0 * PI);
-    if y > PI {
-        y -= 2.0 * PI;
-    }
-    y
-}
 
 fn brg(from: [f64; 2], to: [f64; 2]) -> f64 {
     (to[1] - from[1]).atan2(to[0] - from[0])

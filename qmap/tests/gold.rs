@@ -47,7 +47,9 @@
 //! property of a calibrated posterior on these scenarios.
 
 use qmap::dist::Dist;
-use qmap::estimate::{EstimatorParams, Method, Noise, View, estimate, simulate_views};
+use qmap::estimate::{
+    EstimatorParams, Method, Noise, View, estimate, simulate_views, wrap_angle as wrap,
+};
 use qmap::gold::{
     GoldParams, GoldPosterior, abs_det_jacobian, forward, gold_posterior, solve, z_of,
 };
@@ -55,15 +57,6 @@ use qmap::metrics::scores;
 use qmap::triplet_bench::{BenchConfig, bench_scenario};
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
-use std::f64::consts::PI;
-
-fn wrap(x: f64) -> f64 {
-    let mut y = x.rem_euclid(2.0 * PI);
-    if y > PI {
-        y -= 2.0 * PI;
-    }
-    y
-}
 
 /// Scenario t of the default bench at noise (σφ, σψ) in degrees: (z, truth index, views).
 fn bench_z(cfg: &BenchConfig, t: usize) -> (Vec<View>, usize) {

@@ -28,6 +28,7 @@ use parry2d_f64::shape::{Ball, Segment};
 use serde::{Deserialize, Serialize};
 
 use crate::error::TopoError;
+use crate::geom;
 
 /// A 2D point (metres).
 pub type Point = Point2<f64>;
@@ -128,19 +129,14 @@ fn cross(a: V2, b: V2) -> f64 {
     a.x * b.y - a.y * b.x
 }
 
-/// Closest point to `p` on segment `a b` (exact clamped projection).
+/// Closest point to `p` on segment `a b` (exact clamped projection,
+/// [`geom::closest_on_segment`]).
 fn closest_on_segment(p: V2, a: V2, b: V2) -> V2 {
-    let d = b - a;
-    let l2 = d.dot(d);
-    if l2 <= 0.0 {
-        return a;
-    }
-    let t = ((p - a).dot(d) / l2).clamp(0.0, 1.0);
-    a + d * t
+    V2::from(geom::closest_on_segment(p.into(), a.into(), b.into()).0)
 }
 
 fn point_segment_distance(p: V2, a: V2, b: V2) -> f64 {
-    (p - closest_on_segment(p, a, b)).length()
+    geom::point_segment_distance_squared(p.into(), a.into(), b.into()).sqrt()
 }
 
 /// Euclidean distance from `p` to the closed segment `a b` (exact clamped projection;
@@ -192,23 +188,11 @@ fn segment_segment_distance(p1: V2, p2: V2, q1: V2, q2: V2) -> f64 {
         .min(point_segment_distance(q2, p1, p2))
 }
 
-/// Crossing-number point-in-polygon test (half-open rule on y). Points exactly on the
-/// boundary may go either way; callers treat the boundary through distance tests.
+/// Crossing-number point-in-polygon test (half-open rule on y,
+/// [`geom::point_in_polygon`]). Points exactly on the boundary may go either way; callers
+/// treat the boundary through distance tests.
 fn point_in_ring(p: V2, ring: &[V2]) -> bool {
-    let n = ring.len();
-    let mut inside = false;
-    let mut j = n - 1;
-    for i in 0..n {
-        let (a, b) = (ring[i], ring[j]);
-        if (a.y > p.y) != (b.y > p.y) {
-            let x = a.x + (p.y - a.y) * (b.x - a.x) / (b.y - a.y);
-            if p.x < x {
-                inside = !inside;
-            }
-        }
-        j = i;
-    }
-    inside
+    geom::point_in_polygon(p.into(), ring)
 }
 
 /// Collision predicate on a surface distance: closer than `r`, or touching for a point.

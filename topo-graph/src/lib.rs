@@ -55,6 +55,7 @@ pub mod collision;
 pub mod coverage;
 pub mod cspace;
 pub mod error;
+pub mod geom;
 pub mod path;
 pub mod prm;
 pub mod scan;

@@ -225,14 +225,7 @@ pub fn match_scan(
     })
 }
 
-fn wrap(a: f64) -> f64 {
-    let r = a.rem_euclid(std::f64::consts::TAU);
-    if r > std::f64::consts::PI {
-        r - std::f64::consts::TAU
-    } else {
-        r
-    }
-}
+use crate::geom::wrap_angle as wrap;
 
 /// One range scan in the robot frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
