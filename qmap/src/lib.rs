@@ -96,6 +96,7 @@ pub mod estimate;
 pub mod geometry;
 pub mod gold;
 pub mod graph;
+pub mod graph_bench;
 pub mod metrics;
 pub mod perm;
 pub mod propagate;

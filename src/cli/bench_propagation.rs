@@ -10,9 +10,9 @@
 
 use std::time::Instant;
 
-use qmap::dist::Dist;
-use qmap::edc::{NUM_STATES, classify};
-use qmap::graph::{GraphParams, Method, TripletGraph, TripletId};
+use qmap::edc::NUM_STATES;
+use qmap::graph::{Method, TripletGraph, TripletId};
+use qmap::graph_bench::{self, Peak, RandomGraph};
 use qmap::propagate::{BpParams, ExactParams, exact_cost, kl_divergence};
 use qmap::stats::{QuantileRule, quantiles_in_place};
 use rand::rngs::ChaCha8Rng;
@@ -95,55 +95,19 @@ fn median(v: &mut [f64]) -> f64 {
     pct(v)[0]
 }
 
-/// Every ordered triplet of landmarks `1..=l`.
-fn all_triplets(l: u32) -> Vec<TripletId> {
-    let mut out = Vec::new();
-    for a in 1..=l {
-        for b in 1..=l {
-            for c in 1..=l {
-                if a != b && a != c && b != c {
-                    out.push([a, b, c]);
-                }
-            }
-        }
-    }
-    out
-}
-
-/// A graph over landmarks `1..=l` with `nodes` random ordered triplets; each observed
-/// with probability `p_obs` by a noisy estimate peaked at the true state of random
-/// landmark positions (so priors and factors are consistent).
+/// A bench graph over landmarks `1..=l` with `nodes` random ordered triplets, each
+/// observed with probability `p_obs` (noise 0.3, a peak drawn in [0.5, 3) per observation).
 fn random_graph(rng: &mut ChaCha8Rng, l: u32, nodes: usize, p_obs: f64) -> TripletGraph {
-    let pos: Vec<[f64; 2]> = (0..l)
-        .map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)])
-        .collect();
-    let mut ids = all_triplets(l);
-    for i in (1..ids.len()).rev() {
-        let j = rng.random_range(0..=i);
-        ids.swap(i, j);
-    }
-    ids.truncate(nodes);
-    let mut g = TripletGraph::new(GraphParams::default());
-    for &id in &ids {
-        // ids are distinct landmarks: add_node cannot fail
-        let _ = g.add_node(id);
-    }
-    for &id in &ids {
-        if rng.random::<f64>() < p_obs {
-            let p = |x: u32| pos[x as usize - 1];
-            let Ok(s) = classify(p(id[0]), p(id[1]), p(id[2])) else {
-                continue;
-            };
-            let sharp = rng.random_range(0.5..3.0);
-            let w: Vec<f64> = (0..NUM_STATES)
-                .map(|k| rng.random::<f64>() * 0.3 + if k == s.index() { sharp } else { 0.0 })
-                .collect();
-            if let Ok(d) = Dist::from_weights(&w) {
-                let _ = g.observe(id, Some(d));
-            }
-        }
-    }
-    g
+    graph_bench::random_graph(
+        rng,
+        &RandomGraph {
+            landmarks: l,
+            nodes,
+            p_obs,
+            noise: 0.3,
+            peak: Peak::Uniform(0.5, 3.0),
+        },
+    )
 }
 
 fn ms_since(t: Instant) -> f64 {

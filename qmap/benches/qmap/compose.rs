@@ -5,50 +5,25 @@ use std::hint::black_box;
 use criterion::{Criterion, criterion_group};
 use qmap::compose::{CompositionTable, DEFAULT_BOX, TableParams, decode_default, default_table};
 use qmap::dist::Dist;
-use qmap::edc::{NUM_STATES, classify};
-use qmap::graph::{GraphParams, Method, TripletGraph, TripletId};
+use qmap::graph::{Method, TripletGraph};
+use qmap::graph_bench::{self, Peak, RandomGraph};
 use qmap::propagate::{BpParams, ExactParams};
+use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
-use rand::{RngExt, SeedableRng};
 
 /// `nodes` random ordered triplets of landmarks `1..=l`, each observed with probability
-/// `p_obs` by a noisy estimate peaked at the true state of random landmark positions.
+/// `p_obs` (noise 0.3, peak 1.5; [`qmap::graph_bench`]).
 fn random_graph(seed: u64, l: u32, nodes: usize, p_obs: f64) -> TripletGraph {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let pos: Vec<[f64; 2]> = (0..l)
-        .map(|_| [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)])
-        .collect();
-    let mut ids: Vec<TripletId> = Vec::new();
-    for a in 1..=l {
-        for b in 1..=l {
-            for c in 1..=l {
-                if a != b && a != c && b != c {
-                    ids.push([a, b, c]);
-                }
-            }
-        }
-    }
-    for i in (1..ids.len()).rev() {
-        let j = rng.random_range(0..=i);
-        ids.swap(i, j);
-    }
-    ids.truncate(nodes);
-    let mut g = TripletGraph::new(GraphParams::default());
-    for &id in &ids {
-        g.add_node(id).unwrap();
-    }
-    for &id in &ids {
-        if rng.random::<f64>() < p_obs {
-            let p = |x: u32| pos[x as usize - 1];
-            let s = classify(p(id[0]), p(id[1]), p(id[2])).unwrap();
-            let w: Vec<f64> = (0..NUM_STATES)
-                .map(|k| rng.random::<f64>() * 0.3 + if k == s.index() { 1.5 } else { 0.0 })
-                .collect();
-            g.observe(id, Some(Dist::from_weights(&w).unwrap()))
-                .unwrap();
-        }
-    }
-    g
+    graph_bench::random_graph(
+        &mut ChaCha8Rng::seed_from_u64(seed),
+        &RandomGraph {
+            landmarks: l,
+            nodes,
+            p_obs,
+            noise: 0.3,
+            peak: Peak::Fixed(1.5),
+        },
+    )
 }
 
 fn bench_table(c: &mut Criterion) {
