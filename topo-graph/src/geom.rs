@@ -18,6 +18,7 @@
 use std::f64::consts::{PI, TAU};
 
 /// Wrap an angle to `(−π, π]`. `O(1)`.
+#[inline]
 pub fn wrap_angle(a: f64) -> f64 {
     let r = a.rem_euclid(TAU);
     if r > PI { r - TAU } else { r }
@@ -25,6 +26,7 @@ pub fn wrap_angle(a: f64) -> f64 {
 
 /// The point of the closed segment `a b` nearest to `p`, and its parameter `t ∈ [0, 1]`
 /// (see the module docs). `O(1)`.
+#[inline]
 pub fn closest_on_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> ([f64; 2], f64) {
     let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
     let l2 = dx * dx + dy * dy;
@@ -36,6 +38,7 @@ pub fn closest_on_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> ([f64; 2], f
 }
 
 /// Squared Euclidean distance from `p` to the closed segment `a b`. `O(1)`.
+#[inline]
 pub fn point_segment_distance_squared(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     let (q, _) = closest_on_segment(p, a, b);
     let (ex, ey) = (p[0] - q[0], p[1] - q[1]);
@@ -44,6 +47,7 @@ pub fn point_segment_distance_squared(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> 
 
 /// Even–odd test: whether `p` lies inside the polygon `ring` (any vertex type that
 /// converts to `[x, y]`; boundary points may go either way). `O(n)`.
+#[inline]
 pub fn point_in_polygon<P: Copy + Into<[f64; 2]>>(p: [f64; 2], ring: &[P]) -> bool {
     let n = ring.len();
     let mut inside = false;
