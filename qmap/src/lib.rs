@@ -96,11 +96,13 @@ pub mod estimate;
 pub mod geometry;
 pub mod gold;
 pub mod graph;
+pub mod graph_bench;
 pub mod metrics;
 pub mod perm;
 pub mod propagate;
 pub mod qualmap;
 pub mod refine;
+pub mod stats;
 #[cfg(feature = "testing")]
 pub mod testing;
 pub mod triplet_bench;
