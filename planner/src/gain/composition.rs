@@ -1,0 +1,103 @@
+//! One step of the decay composition model: the level an unseen triplet receives from two
+//! known ones sharing a pair, densely over landmark ids and sparsely over the pair index.
+
+use super::record::{TripletKey, canonical};
+use rustc_hash::FxHashMap;
+use std::collections::BTreeMap;
+
+/// One-step decay-model composition level of every unseen triplet among `ids`, given
+/// ISC levels of the known ones (`known`, canonical keys). O(U·n).
+pub fn composition_levels(
+    ids: &[u32],
+    known: &BTreeMap<TripletKey, f64>,
+    alpha: f64,
+) -> BTreeMap<TripletKey, f64> {
+    let mut out = BTreeMap::new();
+    let n = ids.len();
+    let get = |a: u32, b: u32, c: u32| {
+        canonical(a, b, c)
+            .and_then(|k| known.get(&k).copied())
+            .unwrap_or(0.0)
+    };
+    for i in 0..n {
+        for j in i + 1..n {
+            for k in j + 1..n {
+                let key = [ids[i], ids[j], ids[k]];
+                if known.get(&key).is_some_and(|v| *v > 0.0) {
+                    continue;
+                }
+                let t = [ids[i], ids[j], ids[k]];
+                let mut best: f64 = 0.0;
+                for &w in ids {
+                    if t.contains(&w) {
+                        continue;
+                    }
+                    for bi in 0..3 {
+                        let b = t[bi];
+                        let a = t[(bi + 1) % 3];
+                        let d = t[(bi + 2) % 3];
+                        let l1 = get(a, b, w);
+                        let l2 = get(b, w, d);
+                        if l1 > 0.0 && l2 > 0.0 {
+                            best = best.max((1.0 - alpha * alpha) * (l1 + l2) / 2.0);
+                        }
+                    }
+                }
+                if best > 0.0 {
+                    out.insert(key, best);
+                }
+            }
+        }
+    }
+    out
+}
+
+/// A triplet by its three landmark indices, sorted ascending.
+pub(super) type Tri = [usize; 3];
+
+/// The sorted triple {i, j, k}.
+pub(super) fn sort3(i: usize, j: usize, k: usize) -> Tri {
+    let mut v = [i, j, k];
+    v.sort_unstable();
+    v
+}
+
+/// The three landmark pairs of a sorted triple, each with the remaining landmark.
+pub(super) fn tri_pairs(t: Tri) -> [([usize; 2], usize); 3] {
+    [
+        ([t[0], t[1]], t[2]),
+        ([t[0], t[2]], t[1]),
+        ([t[1], t[2]], t[0]),
+    ]
+}
+
+/// One-step decay-model composition level of every unseen triplet reachable from two known
+/// ones sharing a pair (the sparse form of [`composition_levels`], on sorted indices): for
+/// each pair (b, w) and each two known triplets {a, b, w}, {d, b, w} on it, the targets
+/// {a, b, d} and {a, w, d} get `(1 − α²)·(l₁ + l₂)/2`; each target keeps its best, known
+/// triplets are left out. O(Σ_pairs m_p²).
+pub(super) fn sparse_composition_levels(
+    pairs: &FxHashMap<[usize; 2], Vec<(usize, f64)>>,
+    levels: &FxHashMap<Tri, f64>,
+    alpha: f64,
+) -> FxHashMap<Tri, f64> {
+    let f = 1.0 - alpha * alpha;
+    let mut out: FxHashMap<Tri, f64> = FxHashMap::default();
+    for (&[b, w], list) in pairs {
+        for (x, &(a, l1)) in list.iter().enumerate() {
+            for &(d, l2) in &list[x + 1..] {
+                let v = f * (l1 + l2) / 2.0;
+                for target in [sort3(a, b, d), sort3(a, w, d)] {
+                    if levels.get(&target).is_some_and(|l| *l > 0.0) {
+                        continue;
+                    }
+                    let e = out.entry(target).or_insert(0.0);
+                    if v > *e {
+                        *e = v;
+                    }
+                }
+            }
+        }
+    }
+    out
+}

@@ -1,0 +1,379 @@
+//! The per-decision gain context and stage A (the surrogate) of the two-stage scorer.
+
+use super::composition::{Tri, sort3, sparse_composition_levels, tri_pairs};
+use super::params::GainParams;
+use super::record::{TripletKey, TripletMap, TripletRecord};
+use super::surrogate::{
+    LandmarkGauss, NoiseBank, add_view_information, surrogate_from_information, view_information,
+};
+use super::terms::GainTerms;
+use crate::error::PlannerError;
+use crate::geom::dist;
+use rustc_hash::FxHashMap;
+use std::collections::BTreeMap;
+use std::sync::{Arc, Mutex};
+
+/// Per-decision precomputation shared by all candidates: landmark samples from the belief
+/// (common random numbers), the present and composed ISC levels of the known triplets and
+/// an index of the known triplets by landmark pair. Everything is stored sparsely, per
+/// triplet that has a record or a level (hash maps keyed by the sorted landmark indices),
+/// so memory grows with the triplets the map knows, not with n³; the present surrogate
+/// ISC of a triplet is computed the first time a candidate sees it and cached. Build
+/// O(R·S_o·S_i + Σ_pairs m_p²) for R records without a host ISC and m_p known triplets on
+/// pair p; then [`GainContext::gain`] per candidate.
+pub struct GainContext<'a> {
+    pub(super) params: &'a GainParams,
+    pub(super) bank: NoiseBank,
+    pub(super) index: BTreeMap<u32, usize>,
+    /// `outer[i][s]`: landmark i's position in outer sample s.
+    pub(super) outer: Vec<Vec<[f64; 2]>>,
+    /// Present ISC level per triplet (host ISC, else the surrogate's for recorded ones);
+    /// only levels > 0 are stored.
+    pub(super) levels: FxHashMap<Tri, f64>,
+    /// Composition level of unseen triplets now (only levels > 0).
+    pub(super) composed: FxHashMap<Tri, f64>,
+    /// Present surrogate ISC per triplet and its landmarks' information sums per outer
+    /// draw, computed on first use (a pure function of the triplet, so the cache does not
+    /// change any result; a candidate's view then adds one rank-one term per landmark).
+    pre: Mutex<FxHashMap<Tri, Arc<PreSurrogate>>>,
+    /// Record of each recorded triplet.
+    pub(super) rec: FxHashMap<Tri, &'a TripletRecord>,
+    /// Known triplets (level > 0) by each of their three landmark pairs: the third
+    /// landmark and the level, sorted by the third.
+    pub(super) pairs: FxHashMap<[usize; 2], Vec<(usize, f64)>>,
+    /// Triplets whose present ISC is at least this are not re-evaluated
+    /// ([`GainParams::saturation`]).
+    pub saturation: f64,
+    /// Landmark ids by dense index.
+    pub(super) ids: Vec<u32>,
+    /// Landmark Gaussians by dense index.
+    pub(super) gauss: Vec<LandmarkGauss>,
+    /// The map's view spacing: a view closer than this to a recorded view of a triplet
+    /// adds nothing to it (the host does not take it).
+    pub(super) spacing: f64,
+}
+
+impl<'a> GainContext<'a> {
+    /// Precompute for a decision. `max_range` is the camera's range (kept for the callers;
+    /// the triplets a candidate can see come with each query).
+    pub fn new(
+        landmarks: &BTreeMap<u32, LandmarkGauss>,
+        map: &'a TripletMap,
+        params: &'a GainParams,
+        max_range: f64,
+    ) -> Self {
+        let _ = max_range;
+        let bank = NoiseBank::new(params);
+        let ids: Vec<u32> = landmarks.keys().copied().collect();
+        let index: BTreeMap<u32, usize> = ids.iter().enumerate().map(|(i, &id)| (id, i)).collect();
+        let outer: Vec<Vec<[f64; 2]>> = ids
+            .iter()
+            .enumerate()
+            .map(|(i, id)| {
+                let g = landmarks[id];
+                bank.outer
+                    .iter()
+                    .map(|z| {
+                        // Different landmarks use different components of the draw.
+                        let (a, b) = match i % 3 {
+                            0 => (z[0], z[1]),
+                            1 => (z[2], z[3]),
+                            _ => (z[4], z[5]),
+                        };
+                        let rot = (i / 3) as f64 * 0.7;
+                        let (sr, cr) = rot.sin_cos();
+                        g.sample(cr * a - sr * b, sr * a + cr * b)
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut ctx = GainContext {
+            params,
+            bank,
+            index,
+            outer,
+            levels: FxHashMap::default(),
+            composed: FxHashMap::default(),
+            pre: Mutex::new(FxHashMap::default()),
+            rec: FxHashMap::default(),
+            pairs: FxHashMap::default(),
+            saturation: params.saturation,
+            gauss: ids.iter().map(|id| landmarks[id]).collect(),
+            ids,
+            spacing: map.min_view_spacing,
+        };
+        let mut recorded: Vec<(Tri, &'a TripletRecord)> = Vec::with_capacity(map.records.len());
+        for (k, r) in &map.records {
+            if let (Some(&i), Some(&j), Some(&l)) = (
+                ctx.index.get(&k[0]),
+                ctx.index.get(&k[1]),
+                ctx.index.get(&k[2]),
+            ) {
+                recorded.push((sort3(i, j, l), r));
+            }
+        }
+        ctx.rec = recorded.iter().copied().collect();
+        // Present levels: the host's ISC where given, else the surrogate's present ISC of a
+        // recorded triplet (so composition works without a host qualitative map).
+        use rayon::prelude::*;
+        let lv: Vec<(Tri, f64)> = recorded
+            .par_iter()
+            .map(|(t, r)| {
+                let v = match r.isc {
+                    Some(v) => v,
+                    None if r.views.is_empty() => 0.0,
+                    None => ctx.pre_isc(*t),
+                };
+                (*t, v)
+            })
+            .collect();
+        ctx.levels = lv.iter().copied().filter(|(_, v)| *v > 0.0).collect();
+        let mut pairs: FxHashMap<[usize; 2], Vec<(usize, f64)>> = FxHashMap::default();
+        for &(t, v) in lv.iter().filter(|(_, v)| *v > 0.0) {
+            for (p, third) in tri_pairs(t) {
+                pairs.entry(p).or_default().push((third, v));
+            }
+        }
+        for list in pairs.values_mut() {
+            list.sort_by_key(|e| e.0);
+        }
+        ctx.pairs = pairs;
+        ctx.composed = sparse_composition_levels(&ctx.pairs, &ctx.levels, params.alpha);
+        ctx
+    }
+
+    /// Present level of a triplet (0 when unknown).
+    pub(super) fn level(&self, t: &Tri) -> f64 {
+        self.levels.get(t).copied().unwrap_or(0.0)
+    }
+
+    /// Present surrogate ISC of a sorted triplet (cached).
+    pub(super) fn pre_isc(&self, t: Tri) -> f64 {
+        self.pre_surrogate(t).isc
+    }
+
+    /// The present surrogate of a sorted triplet (cached): ISC and information sums.
+    fn pre_surrogate(&self, t: Tri) -> Arc<PreSurrogate> {
+        if let Some(v) = self.pre.lock().ok().and_then(|m| m.get(&t).cloned()) {
+            return v;
+        }
+        let empty: Vec<[f64; 2]> = Vec::new();
+        let views = self.rec.get(&t).map(|r| &r.views).unwrap_or(&empty);
+        let ns = self.bank.outer.len();
+        let mut info = Vec::with_capacity(ns);
+        let mut acc = 0.0;
+        for s in 0..ns {
+            let pos = [
+                self.outer[t[0]][s],
+                self.outer[t[1]][s],
+                self.outer[t[2]][s],
+            ];
+            let m = pos.map(|l| view_information(l, views, self.params));
+            acc += surrogate_from_information(pos, m, self.params, &self.bank);
+            info.push(m);
+        }
+        let v = Arc::new(PreSurrogate {
+            isc: acc / ns as f64,
+            info,
+        });
+        if let Ok(mut m) = self.pre.lock() {
+            m.insert(t, Arc::clone(&v));
+        }
+        v
+    }
+
+    /// Surrogate ISC of a sorted triplet with its recorded views (+ `extra`), averaged
+    /// over the outer draws. O(S_o·S_i) once the triplet's information is cached.
+    fn surrogate_idx(&self, ix: [usize; 3], extra: Option<[f64; 2]>) -> f64 {
+        let pre = self.pre_surrogate(ix);
+        let Some(q) = extra else {
+            return pre.isc;
+        };
+        let ns = self.bank.outer.len();
+        let mut acc = 0.0;
+        for s in 0..ns {
+            let pos = [
+                self.outer[ix[0]][s],
+                self.outer[ix[1]][s],
+                self.outer[ix[2]][s],
+            ];
+            let mut m = pre.info[s];
+            for j in 0..3 {
+                add_view_information(&mut m[j], pos[j], q, self.params);
+            }
+            acc += surrogate_from_information(pos, m, self.params, &self.bank);
+        }
+        acc / ns as f64
+    }
+
+    pub(super) fn posterior_idx(&self, ix: [usize; 3], q: [f64; 2]) -> (f64, f64) {
+        let t = sort3(ix[0], ix[1], ix[2]);
+        let s_pre = self.pre_isc(t);
+        let present = self.rec.get(&t).and_then(|r| r.isc).unwrap_or(s_pre);
+        if present >= self.saturation {
+            return (present, present);
+        }
+        let s_post = self.surrogate_idx(ix, Some(q)).max(s_pre);
+        let resid = if s_pre < 1.0 - 1e-9 {
+            ((1.0 - s_post) / (1.0 - s_pre)).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        let resid = resid.min(1.0 - self.params.min_view_gain.clamp(0.0, 1.0));
+        (present, 1.0 - (1.0 - present) * resid)
+    }
+
+    /// The belief indices of a triplet's landmarks; an error names an unknown one.
+    pub(super) fn key_index(&self, key: &TripletKey) -> Result<[usize; 3], PlannerError> {
+        let g = |id: u32| {
+            self.index
+                .get(&id)
+                .copied()
+                .ok_or(PlannerError::UnknownLandmark(id))
+        };
+        Ok([g(key[0])?, g(key[1])?, g(key[2])?])
+    }
+
+    /// (present ISC, expected posterior ISC) of a triplet for a view from `q`.
+    pub fn triplet_posterior(
+        &self,
+        key: &TripletKey,
+        q: [f64; 2],
+    ) -> Result<(f64, f64), PlannerError> {
+        Ok(self.posterior_idx(self.key_index(key)?, q))
+    }
+
+    /// Stage-A (present ISC, expected posterior ISC) of every triplet among `visible`
+    /// (ids; unknown ids ignored), with dense index and landmark indices; triplets with a
+    /// recorded view closer than the map's spacing to `q` are left out (a view there adds
+    /// nothing). O(T_v·(S_o·S_i + V)).
+    pub(super) fn visible_posteriors(&self, q: [f64; 2], visible: &[u32]) -> Vec<SeenTriplet> {
+        let mut vi: Vec<usize> = visible
+            .iter()
+            .filter_map(|id| self.index.get(id).copied())
+            .collect();
+        vi.sort_unstable();
+        vi.dedup();
+        let mut out = Vec::new();
+        for a in 0..vi.len() {
+            for b in a + 1..vi.len() {
+                for c in b + 1..vi.len() {
+                    let ix = [vi[a], vi[b], vi[c]];
+                    let t = sort3(ix[0], ix[1], ix[2]);
+                    let redundant = self
+                        .rec
+                        .get(&t)
+                        .is_some_and(|r| r.views.iter().any(|v| dist(*v, q) < self.spacing));
+                    if redundant {
+                        continue;
+                    }
+                    let (present, post) = self.posterior_idx(ix, q);
+                    out.push(SeenTriplet {
+                        t,
+                        ix,
+                        present,
+                        post,
+                    });
+                }
+            }
+        }
+        out
+    }
+
+    /// Gain terms of a viewpoint `q` that sees `visible` (ids, ascending): the exploit term
+    /// over the triplets among them and the one-step composed gain on unseen triplets
+    /// (stage A, the surrogate). O(T_v·S_o·S_i + T_v·n·log T_v).
+    pub fn gain(&self, q: [f64; 2], visible: &[u32]) -> GainTerms {
+        let seen = self.visible_posteriors(q, visible);
+        let mut terms = GainTerms {
+            triplets_seen: seen.len(),
+            ..GainTerms::default()
+        };
+        let mut changed: Vec<(Tri, f64)> = Vec::new();
+        for s in &seen {
+            terms.observed += (s.post - s.present).max(0.0);
+            if s.post > self.level(&s.t) + 1e-12 {
+                changed.push((s.t, s.post));
+            }
+        }
+        terms.composed = self.composed_gain(changed);
+        terms
+    }
+
+    /// Weighted increase of the composition levels of unseen triplets when the triplets in
+    /// `changed` (sorted landmark indices, new level) rise: each changed triplet is a
+    /// source with every known or changed triplet sharing one of its pairs (from the pair
+    /// index). O(C·(m + C) + R·log R) for C changed triplets, m known triplets per pair
+    /// and R raised targets.
+    pub(super) fn composed_gain(&self, mut changed: Vec<(Tri, f64)>) -> f64 {
+        if self.params.composition_weight <= 0.0 || changed.is_empty() {
+            return 0.0;
+        }
+        let changed_level: FxHashMap<Tri, f64> = changed.iter().copied().collect();
+        // The changed triplets that were not known, by pair (the known ones are in the
+        // pair index already).
+        let mut fresh: FxHashMap<[usize; 2], Vec<(usize, f64)>> = FxHashMap::default();
+        for &(u, l) in &changed {
+            if self.level(&u) <= 0.0 {
+                for (p, third) in tri_pairs(u) {
+                    fresh.entry(p).or_default().push((third, l));
+                }
+            }
+        }
+        let f = 1.0 - self.params.alpha * self.params.alpha;
+        let mut raised: Vec<(Tri, f64)> = Vec::new();
+        changed.sort_by_key(|c| c.0);
+        for &(t, l1) in &changed {
+            for ([b, w], a) in tri_pairs(t) {
+                // Sources on the pair (b, w): the known ones (at their new level if they
+                // changed) and the changed ones that were not known.
+                let known = self.pairs.get(&[b, w]).map(Vec::as_slice).unwrap_or(&[]);
+                let new = fresh.get(&[b, w]).map(Vec::as_slice).unwrap_or(&[]);
+                for &(d, l_old) in known.iter().chain(new) {
+                    if d == a {
+                        continue;
+                    }
+                    let l2 = changed_level.get(&sort3(b, w, d)).copied().unwrap_or(l_old);
+                    let v = f * (l1 + l2) / 2.0;
+                    for target in [sort3(a, b, d), sort3(a, w, d)] {
+                        if self.levels.contains_key(&target) || changed_level.contains_key(&target)
+                        {
+                            continue;
+                        }
+                        let now = self.composed.get(&target).copied().unwrap_or(0.0);
+                        if v > now {
+                            raised.push((target, v));
+                        }
+                    }
+                }
+            }
+        }
+        raised.sort_by(|x, y| x.0.cmp(&y.0).then(y.1.total_cmp(&x.1)));
+        raised.dedup_by_key(|x| x.0);
+        let inc: f64 = raised
+            .iter()
+            .map(|(t, v)| v - self.composed.get(t).copied().unwrap_or(0.0))
+            .sum();
+        self.params.composition_weight * inc
+    }
+}
+
+/// One triplet in view of a candidate, with its stage-A posterior.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct SeenTriplet {
+    /// The sorted landmark indices.
+    pub(super) t: Tri,
+    /// Landmark indices.
+    pub(super) ix: [usize; 3],
+    /// Present ISC.
+    pub(super) present: f64,
+    /// Stage-A expected posterior ISC.
+    pub(super) post: f64,
+}
+
+/// The cached present surrogate of one triplet: its ISC, and per outer draw the three
+/// landmarks' information sums (prior + recorded views).
+struct PreSurrogate {
+    isc: f64,
+    info: Vec<[([f64; 3], usize); 3]>,
+}

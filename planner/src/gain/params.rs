@@ -1,0 +1,117 @@
+//! Parameters of the gain model.
+
+use crate::error::{PlannerError, check_count, check_positive, check_range};
+use qmap::estimate::EstimatorParams;
+use serde::{Deserialize, Serialize};
+
+/// Parameters of the gain model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct GainParams {
+    /// Bearing noise σφ of the camera (rad).
+    pub azimuth_sigma: f64,
+    /// Prior standard deviation of a landmark in the surrogate (m).
+    pub prior_sigma: f64,
+    /// Covariance inflation while a triplet has fewer than three views (1 and 2 views).
+    pub few_view_inflation: [f64; 2],
+    /// Draws of landmark positions from the belief (outer expectation).
+    pub outer_samples: usize,
+    /// Draws per outer sample for the state histogram.
+    pub inner_samples: usize,
+    /// Decay factor α of the composition model.
+    pub alpha: f64,
+    /// Weight of the composed (unseen-triplet) gain.
+    pub composition_weight: f64,
+    /// Seed of the sampling (common random numbers across candidates).
+    pub seed: u64,
+    /// Stage B: candidates (best by stage A) re-scored with the single-triplet estimator
+    /// (0 disables stage B).
+    pub rescore_top: usize,
+    /// Stage B: triplets per candidate run through the estimator (least known first).
+    pub rescore_triplets: usize,
+    /// Stage B: landmark draws from the belief per (candidate, triplet).
+    pub rescore_samples: usize,
+    /// Stage B: recorded views of a triplet used at most (evenly spaced, first and last
+    /// kept), before the candidate's view.
+    pub rescore_max_views: usize,
+    /// Stage B: heading noise σψ of the simulated moves (rad).
+    pub heading_sigma: f64,
+    /// Stage B: parameters of the single-triplet estimator (fast method).
+    pub estimator: EstimatorParams,
+    /// Stage A: a view of a triplet from a new place (beyond the map's view spacing from
+    /// its recorded views) is assumed to remove at least this fraction of the triplet's
+    /// remaining uncertainty. The metric surrogate saturates once the landmarks are known
+    /// metrically (range sensing) while the host's qualitative estimate can still be
+    /// uncertain; without a floor such triplets never reach stage B, which re-scores with
+    /// the estimator. 0 turns the floor off.
+    pub min_view_gain: f64,
+    /// Triplets whose present ISC is at least this are not re-evaluated (no gain). 0.8:
+    /// with the host's calibrated (Laplace) estimates few triplets reach 0.98, and
+    /// re-scoring all of them doubled the decision time in `explore` (median 64 → 34 ms,
+    /// same observed accuracy).
+    pub saturation: f64,
+}
+
+impl Default for GainParams {
+    fn default() -> Self {
+        GainParams {
+            azimuth_sigma: 1f64.to_radians(),
+            prior_sigma: 2.0,
+            few_view_inflation: [100.0, 9.0],
+            outer_samples: 3,
+            inner_samples: 12,
+            alpha: 0.5,
+            composition_weight: 0.5,
+            seed: 0,
+            rescore_top: 16,
+            rescore_triplets: 4,
+            rescore_samples: 3,
+            rescore_max_views: 4,
+            heading_sigma: 3f64.to_radians(),
+            estimator: EstimatorParams::default(),
+            min_view_gain: 0.2,
+            saturation: 0.8,
+        }
+    }
+}
+
+impl GainParams {
+    /// Check every field's range: `azimuth_sigma` in (0, π]; `prior_sigma` finite and > 0;
+    /// `few_view_inflation[i]` finite and ≥ 1; `outer_samples` in 1..=1000;
+    /// `inner_samples` in 1..=10 000; `alpha` in [0, 1]; `composition_weight` finite and
+    /// ≥ 0; `rescore_top` ≤ 100 000; `rescore_triplets` ≤ 1000; `rescore_samples` and
+    /// `rescore_max_views` in 1..=1000; `heading_sigma` in [0, π]; `min_view_gain` and
+    /// `saturation` in [0, 1]; `estimator` by [`EstimatorParams::validate`] (its field
+    /// named as `estimator.<field>`). `seed` is free. O(1).
+    ///
+    /// # Errors
+    /// [`PlannerError::InvalidParam`] / [`PlannerError::NonFinite`] naming the first bad field.
+    pub fn validate(&self) -> Result<(), PlannerError> {
+        use std::f64::consts::PI;
+        check_positive("azimuth_sigma", self.azimuth_sigma)?;
+        check_range("azimuth_sigma", self.azimuth_sigma, 0.0, PI)?;
+        check_positive("prior_sigma", self.prior_sigma)?;
+        for (i, &f) in self.few_view_inflation.iter().enumerate() {
+            check_range(&format!("few_view_inflation[{i}]"), f, 1.0, f64::INFINITY)?;
+        }
+        check_count("outer_samples", self.outer_samples, 1, 1000)?;
+        check_count("inner_samples", self.inner_samples, 1, 10_000)?;
+        check_range("alpha", self.alpha, 0.0, 1.0)?;
+        check_range(
+            "composition_weight",
+            self.composition_weight,
+            0.0,
+            f64::INFINITY,
+        )?;
+        check_count("rescore_top", self.rescore_top, 0, 100_000)?;
+        check_count("rescore_triplets", self.rescore_triplets, 0, 1000)?;
+        check_count("rescore_samples", self.rescore_samples, 1, 1000)?;
+        check_count("rescore_max_views", self.rescore_max_views, 1, 1000)?;
+        check_range("heading_sigma", self.heading_sigma, 0.0, PI)?;
+        check_range("min_view_gain", self.min_view_gain, 0.0, 1.0)?;
+        check_range("saturation", self.saturation, 0.0, 1.0)?;
+        self.estimator
+            .validate()
+            .map_err(|e| crate::error::qmap_within("estimator", e))
+    }
+}
