@@ -41,6 +41,12 @@ pub struct GainContext<'a> {
     /// Known triplets (level > 0) by each of their three landmark pairs: the third
     /// landmark and the level, sorted by the third.
     pub(super) pairs: FxHashMap<[usize; 2], Vec<(usize, f64)>>,
+    /// For a known triplet on pair (b, w) with third landmark a, keyed by ((b, w), a): the
+    /// other known thirds d on the pair whose composition targets {a, b, d} / {a, w, d}
+    /// are not known (with their present composition level). The composed gain of a
+    /// candidate visits only these: in a well-observed map nearly every target of two
+    /// known triplets is known itself, and skipping those was most of stage A's time.
+    open: FxHashMap<PairThird, Vec<OpenSource>>,
     /// Triplets whose present ISC is at least this are not re-evaluated
     /// ([`GainParams::saturation`]).
     pub saturation: f64,
@@ -97,6 +103,7 @@ impl<'a> GainContext<'a> {
             pre: Mutex::new(FxHashMap::default()),
             rec: FxHashMap::default(),
             pairs: FxHashMap::default(),
+            open: FxHashMap::default(),
             saturation: params.saturation,
             gauss: ids.iter().map(|id| landmarks[id]).collect(),
             ids,
@@ -139,7 +146,49 @@ impl<'a> GainContext<'a> {
         }
         ctx.pairs = pairs;
         ctx.composed = sparse_composition_levels(&ctx.pairs, &ctx.levels, params.alpha);
+        ctx.open = ctx.open_sources();
         ctx
+    }
+
+    /// The open-target index ([`GainContext::open`]) from the pair index, the levels and
+    /// the composition levels. O(Σ_pairs m_p²) lookups, in parallel over pairs (the
+    /// result is a map, independent of the order it is built in).
+    fn open_sources(&self) -> FxHashMap<PairThird, Vec<OpenSource>> {
+        use rayon::prelude::*;
+        let mut keys: Vec<[usize; 2]> = self.pairs.keys().copied().collect();
+        keys.sort_unstable();
+        let lists: Vec<Vec<(PairThird, Vec<OpenSource>)>> = keys
+            .par_iter()
+            .map(|&[b, w]| {
+                let list = &self.pairs[&[b, w]];
+                let mut out = Vec::new();
+                for &(a, _) in list {
+                    let mut open = Vec::new();
+                    for &(d, level) in list {
+                        if d == a {
+                            continue;
+                        }
+                        let mut targets = [None, None];
+                        for (slot, target) in
+                            targets.iter_mut().zip([sort3(a, b, d), sort3(a, w, d)])
+                        {
+                            if !self.levels.contains_key(&target) {
+                                let now = self.composed.get(&target).copied().unwrap_or(0.0);
+                                *slot = Some((target, now));
+                            }
+                        }
+                        if targets.iter().any(Option::is_some) {
+                            open.push(OpenSource { d, level, targets });
+                        }
+                    }
+                    if !open.is_empty() {
+                        out.push((([b, w], a), open));
+                    }
+                }
+                out
+            })
+            .collect();
+        lists.into_iter().flatten().collect()
     }
 
     /// Present level of a triplet (0 when unknown).
@@ -182,13 +231,9 @@ impl<'a> GainContext<'a> {
         v
     }
 
-    /// Surrogate ISC of a sorted triplet with its recorded views (+ `extra`), averaged
-    /// over the outer draws. O(S_o·S_i) once the triplet's information is cached.
-    fn surrogate_idx(&self, ix: [usize; 3], extra: Option<[f64; 2]>) -> f64 {
-        let pre = self.pre_surrogate(ix);
-        let Some(q) = extra else {
-            return pre.isc;
-        };
+    /// Surrogate ISC of a sorted triplet `ix` with its recorded views (summed in `pre`)
+    /// and a view from `q`, averaged over the outer draws. O(S_o·S_i).
+    fn surrogate_with_view(&self, ix: Tri, pre: &PreSurrogate, q: [f64; 2]) -> f64 {
         let ns = self.bank.outer.len();
         let mut acc = 0.0;
         for s in 0..ns {
@@ -206,14 +251,24 @@ impl<'a> GainContext<'a> {
         acc / ns as f64
     }
 
+    /// Stage-A (present ISC, expected posterior ISC) of a triplet (any order of its
+    /// indices) for a view from `q`. A triplet whose host ISC is saturated is answered
+    /// without its surrogate. O(S_o·S_i) once the triplet's information is cached.
     pub(super) fn posterior_idx(&self, ix: [usize; 3], q: [f64; 2]) -> (f64, f64) {
         let t = sort3(ix[0], ix[1], ix[2]);
-        let s_pre = self.pre_isc(t);
-        let present = self.rec.get(&t).and_then(|r| r.isc).unwrap_or(s_pre);
+        let host = self.rec.get(&t).and_then(|r| r.isc);
+        if let Some(h) = host
+            && h >= self.saturation
+        {
+            return (h, h);
+        }
+        let pre = self.pre_surrogate(t);
+        let s_pre = pre.isc;
+        let present = host.unwrap_or(s_pre);
         if present >= self.saturation {
             return (present, present);
         }
-        let s_post = self.surrogate_idx(ix, Some(q)).max(s_pre);
+        let s_post = self.surrogate_with_view(t, &pre, q).max(s_pre);
         let resid = if s_pre < 1.0 - 1e-9 {
             ((1.0 - s_post) / (1.0 - s_pre)).clamp(0.0, 1.0)
         } else {
@@ -321,14 +376,45 @@ impl<'a> GainContext<'a> {
             }
         }
         let f = 1.0 - self.params.alpha * self.params.alpha;
-        let mut raised: Vec<(Tri, f64)> = Vec::new();
+        // The best new level of every raised target.
+        let mut raised: FxHashMap<Tri, f64> = FxHashMap::default();
+        let mut raise = |target: Tri, v: f64| {
+            let e = raised.entry(target).or_insert(v);
+            if v > *e {
+                *e = v;
+            }
+        };
         changed.sort_by_key(|c| c.0);
         for &(t, l1) in &changed {
+            let t_known = self.levels.contains_key(&t);
             for ([b, w], a) in tri_pairs(t) {
                 // Sources on the pair (b, w): the known ones (at their new level if they
-                // changed) and the changed ones that were not known.
-                let known = self.pairs.get(&[b, w]).map(Vec::as_slice).unwrap_or(&[]);
+                // changed) and the changed ones that were not known. For a known t, the
+                // known sources come from the open-target index (the others reach only
+                // known targets, which are skipped below anyway).
                 let new = fresh.get(&[b, w]).map(Vec::as_slice).unwrap_or(&[]);
+                let known: &[(usize, f64)] = if t_known {
+                    for o in self
+                        .open
+                        .get(&([b, w], a))
+                        .map(Vec::as_slice)
+                        .unwrap_or(&[])
+                    {
+                        let l2 = changed_level
+                            .get(&sort3(b, w, o.d))
+                            .copied()
+                            .unwrap_or(o.level);
+                        let v = f * (l1 + l2) / 2.0;
+                        for &(target, now) in o.targets.iter().flatten() {
+                            if v > now && !changed_level.contains_key(&target) {
+                                raise(target, v);
+                            }
+                        }
+                    }
+                    &[]
+                } else {
+                    self.pairs.get(&[b, w]).map(Vec::as_slice).unwrap_or(&[])
+                };
                 for &(d, l_old) in known.iter().chain(new) {
                     if d == a {
                         continue;
@@ -342,14 +428,15 @@ impl<'a> GainContext<'a> {
                         }
                         let now = self.composed.get(&target).copied().unwrap_or(0.0);
                         if v > now {
-                            raised.push((target, v));
+                            raise(target, v);
                         }
                     }
                 }
             }
         }
-        raised.sort_by(|x, y| x.0.cmp(&y.0).then(y.1.total_cmp(&x.1)));
-        raised.dedup_by_key(|x| x.0);
+        // Summed in target order, so that the result does not depend on the map's order.
+        let mut raised: Vec<(Tri, f64)> = raised.into_iter().collect();
+        raised.sort_unstable_by_key(|x| x.0);
         let inc: f64 = raised
             .iter()
             .map(|(t, v)| v - self.composed.get(t).copied().unwrap_or(0.0))
@@ -369,6 +456,19 @@ pub(super) struct SeenTriplet {
     pub(super) present: f64,
     /// Stage-A expected posterior ISC.
     pub(super) post: f64,
+}
+
+/// A landmark pair (b, w) and the third landmark a of a known triplet on it.
+type PairThird = ([usize; 2], usize);
+
+/// A known source of an open composition target (see [`GainContext::open`]): the third
+/// landmark d, the present level of {b, w, d}, and the open targets {a, b, d} / {a, w, d}
+/// with their present composition level.
+#[derive(Debug, Clone, Copy)]
+struct OpenSource {
+    d: usize,
+    level: f64,
+    targets: [Option<(Tri, f64)>; 2],
 }
 
 /// The cached present surrogate of one triplet: its ISC, and per outer draw the three
