@@ -77,6 +77,12 @@ pub struct NbvParams {
     /// lowest path cost (ties in generation order); frontier candidates are all kept. A
     /// planning horizon that bounds a decision's cost as the map grows (0 = no bound).
     pub max_candidates: usize,
+    /// Of two landmark-view candidates closer than this (m) that would see the same
+    /// landmarks, only the one with the lower path cost is scored (generation order on
+    /// ties): ring points of neighbouring landmarks often fall a few centimetres apart,
+    /// and their gains differ by next to nothing (a view within the map's view spacing of
+    /// another adds nothing to a triplet). 0 keeps every candidate.
+    pub dedup_distance: f64,
 }
 
 impl Default for NbvParams {
@@ -99,6 +105,7 @@ impl Default for NbvParams {
             grow_samples: 300,
             grow_rounds: 2,
             max_candidates: 400,
+            dedup_distance: 0.25,
         }
     }
 }
@@ -109,7 +116,7 @@ impl NbvParams {
     /// [`CandidateParams::validate`], `gain` by [`GainParams::validate`], `prm` by
     /// [`PrmParams::validate`] (their fields named `candidates.<field>`, `gain.<field>`,
     /// `prm.<field>`); `info_weight`, `explore_weight`, `collision_weight`, `path_weight`,
-    /// `robot_radius` and `landmark_clearance` finite and ≥ 0; `collision_top` in
+    /// `robot_radius`, `landmark_clearance` and `dedup_distance` finite and ≥ 0; `collision_top` in
     /// 1..=100 000; `path_step` finite and ≥ 0.01 m; `report_top` ≥ 1 (no upper bound: it
     /// is a cap); `min_reachable_fraction` in [0, 1]; `grow_rounds` ≤ 100; `grow_samples`
     /// ≤ 100 000 and ≥ 1 when `grow_rounds` > 0. O(R) for R candidate rings.
@@ -128,6 +135,7 @@ impl NbvParams {
             ("path_weight", self.path_weight),
             ("robot_radius", self.robot_radius),
             ("landmark_clearance", self.landmark_clearance),
+            ("dedup_distance", self.dedup_distance),
         ] {
             check_range(f, v, 0.0, f64::INFINITY)?;
         }
@@ -288,6 +296,52 @@ pub fn path_collision_risk(
     worst
 }
 
+/// Which candidates to score: a landmark-view candidate is dropped when one kept before
+/// it — in the order of path cost, then index — lies closer than `distance` and would see
+/// the same landmarks; frontier candidates are all kept (`distance` 0 keeps everything).
+/// Deterministic. O(C·k) with a grid of cell `distance` (k candidates per neighbourhood).
+fn dedup_candidates(cands: &[Candidate], visible: &[Vec<u32>], distance: f64) -> Vec<bool> {
+    let mut keep = vec![true; cands.len()];
+    if distance <= 0.0 {
+        return keep;
+    }
+    let mut order: Vec<usize> = (0..cands.len())
+        .filter(|&i| matches!(cands[i].kind, CandidateKind::Landmark(_)))
+        .collect();
+    order.sort_by(|&a, &b| {
+        cands[a]
+            .path_cost
+            .total_cmp(&cands[b].path_cost)
+            .then(a.cmp(&b))
+    });
+    let cell = |p: [f64; 2]| {
+        [
+            (p[0] / distance).floor() as i64,
+            (p[1] / distance).floor() as i64,
+        ]
+    };
+    let mut grid: BTreeMap<[i64; 2], Vec<usize>> = BTreeMap::new();
+    for i in order {
+        let p = cands[i].pose.xy();
+        let [cx, cy] = cell(p);
+        let dup = (-1..=1).any(|dx| {
+            (-1..=1).any(|dy| {
+                grid.get(&[cx + dx, cy + dy]).is_some_and(|list| {
+                    list.iter().any(|&j| {
+                        dist(cands[j].pose.xy(), p) < distance && visible[j] == visible[i]
+                    })
+                })
+            })
+        });
+        if dup {
+            keep[i] = false;
+        } else {
+            grid.entry([cx, cy]).or_default().push(i);
+        }
+    }
+    keep
+}
+
 /// One planning decision over a context and a PRM (grown/validated lazily in place).
 /// O(C·T_v·S) for C candidates, plus the PRM search. The parameters are checked first
 /// ([`NbvParams::validate`]).
@@ -368,18 +422,30 @@ pub fn decide(
         .filter_map(|id| ctx.belief.landmark(id).map(|(_, c)| (id, c)))
         .collect();
     let sensor = ctx.belief.params().sensor;
-    let gctx = GainContext::new(&gauss, ctx.map, &params.gain, sensor.max_range);
-    let mut scored: Vec<ScoredCandidate> = cands
+    let visible: Vec<Vec<u32>> = cands
         .par_iter()
-        .map(|c: &Candidate| -> Result<ScoredCandidate, PlannerError> {
-            let visible = visible_landmarks(
+        .map(|c| {
+            visible_landmarks(
                 c.pose,
                 &landmarks,
                 ctx.obstacles,
                 sensor.max_range,
                 sensor.fov,
                 params.landmark_clearance,
-            );
+            )
+        })
+        .collect();
+    let keep = dedup_candidates(&cands, &visible, params.dedup_distance);
+    let work: Vec<(&Candidate, Vec<u32>)> = cands
+        .iter()
+        .zip(visible)
+        .zip(keep)
+        .filter_map(|((c, v), k)| k.then_some((c, v)))
+        .collect();
+    let gctx = GainContext::new(&gauss, ctx.map, &params.gain, sensor.max_range);
+    let mut scored: Vec<ScoredCandidate> = work
+        .into_par_iter()
+        .map(|(c, visible)| -> Result<ScoredCandidate, PlannerError> {
             let mut gain = gctx.gain(c.pose.xy(), &visible);
             if let CandidateKind::Frontier(i) = c.kind {
                 gain.explore = params.explore_weight
@@ -508,6 +574,7 @@ mod tests {
             (|p| p.path_step = 1e-9, "path_step"),
             (|p| p.robot_radius = -0.2, "robot_radius"),
             (|p| p.landmark_clearance = f64::NAN, "landmark_clearance"),
+            (|p| p.dedup_distance = -0.1, "dedup_distance"),
             (|p| p.report_top = 0, "report_top"),
             (|p| p.min_reachable_fraction = 1.5, "min_reachable_fraction"),
             (
@@ -536,5 +603,28 @@ mod tests {
             set(&mut p);
             assert_eq!(field_of(p.validate()), want);
         }
+    }
+
+    #[test]
+    fn dedup_keeps_the_cheapest_of_near_identical_views() {
+        let c = |x: f64, cost: f64, kind| Candidate {
+            pose: Pose2::new(x, 0.0, 0.0),
+            kind,
+            path_cost: cost,
+        };
+        let lm = CandidateKind::Landmark(1);
+        let cands = vec![
+            c(0.0, 2.0, lm),
+            c(0.1, 1.0, lm), // near 0, same view, cheaper: kept
+            c(0.2, 0.5, lm), // near 1 but sees other landmarks
+            c(0.05, 3.0, CandidateKind::Frontier(0)), // frontiers are all kept
+            c(1.0, 0.1, lm), // far from all
+        ];
+        let vis = vec![vec![1, 2], vec![1, 2], vec![1, 3], vec![1, 2], vec![1, 2]];
+        assert_eq!(
+            dedup_candidates(&cands, &vis, 0.25),
+            vec![false, true, true, true, true]
+        );
+        assert!(dedup_candidates(&cands, &vis, 0.0).iter().all(|&k| k));
     }
 }
