@@ -298,23 +298,31 @@ impl<'a> GainContext<'a> {
         Ok(self.posterior_idx(self.key_index(key)?, q))
     }
 
-    /// Stage-A (present ISC, expected posterior ISC) of every triplet among `visible`
-    /// (ids; unknown ids ignored), with dense index and landmark indices; triplets with a
-    /// recorded view closer than the map's spacing to `q` are left out (a view there adds
-    /// nothing). O(T_v·(S_o·S_i + V)).
-    pub(super) fn visible_posteriors(&self, q: [f64; 2], visible: &[u32]) -> Vec<SeenTriplet> {
+    /// Stage-A (present ISC, expected posterior ISC) of the triplets among `visible` (ids;
+    /// unknown ids ignored) that a view from `q` can change, with the number of triplets
+    /// in view. Left out: triplets with a recorded view closer than the map's spacing to
+    /// `q` (a view there adds nothing; not counted), triplets whose present level is
+    /// saturated (no gain; counted), and beyond [`GainParams::scored_triplets`] the better
+    /// known ones (the lowest present levels are kept, ties by key; counted). The kept
+    /// ones come in key order. O(T_v·(V + log T_v) + M·S_o·S_i) for T_v triplets in view
+    /// and M scored.
+    pub(super) fn visible_posteriors(
+        &self,
+        q: [f64; 2],
+        visible: &[u32],
+    ) -> (usize, Vec<SeenTriplet>) {
         let mut vi: Vec<usize> = visible
             .iter()
             .filter_map(|id| self.index.get(id).copied())
             .collect();
         vi.sort_unstable();
         vi.dedup();
-        let mut out = Vec::new();
+        let mut in_view = 0usize;
+        let mut open: Vec<(f64, Tri)> = Vec::new();
         for a in 0..vi.len() {
             for b in a + 1..vi.len() {
                 for c in b + 1..vi.len() {
-                    let ix = [vi[a], vi[b], vi[c]];
-                    let t = sort3(ix[0], ix[1], ix[2]);
+                    let t = [vi[a], vi[b], vi[c]];
                     let redundant = self
                         .rec
                         .get(&t)
@@ -322,26 +330,44 @@ impl<'a> GainContext<'a> {
                     if redundant {
                         continue;
                     }
-                    let (present, post) = self.posterior_idx(ix, q);
-                    out.push(SeenTriplet {
-                        t,
-                        ix,
-                        present,
-                        post,
-                    });
+                    in_view += 1;
+                    // The present level is the present ISC (the host's, else the
+                    // surrogate's for a recorded triplet, else 0).
+                    let level = self.level(&t);
+                    if level < self.saturation {
+                        open.push((level, t));
+                    }
                 }
             }
         }
-        out
+        let cap = self.params.scored_triplets;
+        if cap > 0 && open.len() > cap {
+            open.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+            open.truncate(cap);
+            open.sort_unstable_by_key(|x| x.1);
+        }
+        let out = open
+            .into_iter()
+            .map(|(_, t)| {
+                let (present, post) = self.posterior_idx(t, q);
+                SeenTriplet {
+                    t,
+                    ix: t,
+                    present,
+                    post,
+                }
+            })
+            .collect();
+        (in_view, out)
     }
 
     /// Gain terms of a viewpoint `q` that sees `visible` (ids, ascending): the exploit term
     /// over the triplets among them and the one-step composed gain on unseen triplets
     /// (stage A, the surrogate). O(T_v·S_o·S_i + T_v·n·log T_v).
     pub fn gain(&self, q: [f64; 2], visible: &[u32]) -> GainTerms {
-        let seen = self.visible_posteriors(q, visible);
+        let (in_view, seen) = self.visible_posteriors(q, visible);
         let mut terms = GainTerms {
-            triplets_seen: seen.len(),
+            triplets_seen: in_view,
             ..GainTerms::default()
         };
         let mut changed: Vec<(Tri, f64)> = Vec::new();

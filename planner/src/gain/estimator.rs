@@ -132,12 +132,12 @@ impl GainContext<'_> {
     /// deterministic. O(U·S·V + K·M·S) estimator steps for U distinct triplets.
     pub fn rescore(&self, candidates: &[([f64; 3], &[u32])]) -> Vec<GainTerms> {
         use rayon::prelude::*;
-        let seen: Vec<Vec<SeenTriplet>> = candidates
+        let seen: Vec<(usize, Vec<SeenTriplet>)> = candidates
             .par_iter()
             .map(|(q, vis)| self.visible_posteriors([q[0], q[1]], vis))
             .collect();
         let mut jobs: Vec<(usize, usize)> = Vec::new();
-        for (ci, st) in seen.iter().enumerate() {
+        for (ci, (_, st)) in seen.iter().enumerate() {
             let mut order: Vec<usize> = (0..st.len())
                 .filter(|&k| st[k].present < self.saturation)
                 .collect();
@@ -153,7 +153,7 @@ impl GainContext<'_> {
         // once per triplet, then extend a copy by each candidate's view.
         let mut uniq: Vec<(Tri, [usize; 3])> = jobs
             .iter()
-            .map(|&(ci, k)| (seen[ci][k].t, seen[ci][k].ix))
+            .map(|&(ci, k)| (seen[ci].1[k].t, seen[ci].1[k].ix))
             .collect();
         uniq.sort_unstable_by_key(|u| u.0);
         uniq.dedup_by_key(|u| u.0);
@@ -161,21 +161,21 @@ impl GainContext<'_> {
         let results: Vec<(f64, f64, usize)> = jobs
             .par_iter()
             .map(|&(ci, k)| {
-                let t = seen[ci][k].t;
+                let t = seen[ci].1[k].t;
                 let at = uniq.partition_point(|u| u.0 < t);
                 self.extend_prefixes(&prefixes[at], candidates[ci].0)
             })
             .collect();
         let mut stage_b: Vec<Vec<Option<(f64, f64, usize)>>> =
-            seen.iter().map(|st| vec![None; st.len()]).collect();
+            seen.iter().map(|st| vec![None; st.1.len()]).collect();
         for (&(ci, k), r) in jobs.iter().zip(results) {
             stage_b[ci][k] = Some(r);
         }
         seen.iter()
             .enumerate()
-            .map(|(ci, st)| {
+            .map(|(ci, (in_view, st))| {
                 let mut terms = GainTerms {
-                    triplets_seen: st.len(),
+                    triplets_seen: *in_view,
                     stage: GainStage::Estimator,
                     ..GainTerms::default()
                 };

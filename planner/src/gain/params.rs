@@ -50,6 +50,12 @@ pub struct GainParams {
     /// re-scoring all of them doubled the decision time in `explore` (median 64 → 34 ms,
     /// same observed accuracy).
     pub saturation: f64,
+    /// Stage A: triplets in view scored per candidate at most, the least known first
+    /// (lowest present level, ties by key); the others count as no gain. Saturated
+    /// triplets are never scored. Bounds a candidate's cost where it sees many landmarks
+    /// (an open world: 11 landmarks in view are 165 triplets, each a surrogate and a
+    /// composition step). 0 = no bound.
+    pub scored_triplets: usize,
 }
 
 impl Default for GainParams {
@@ -71,6 +77,7 @@ impl Default for GainParams {
             estimator: EstimatorParams::default(),
             min_view_gain: 0.2,
             saturation: 0.8,
+            scored_triplets: 48,
         }
     }
 }
@@ -81,8 +88,9 @@ impl GainParams {
     /// `inner_samples` in 1..=10 000; `alpha` in [0, 1]; `composition_weight` finite and
     /// ≥ 0; `rescore_top` ≤ 100 000; `rescore_triplets` ≤ 1000; `rescore_samples` and
     /// `rescore_max_views` in 1..=1000; `heading_sigma` in [0, π]; `min_view_gain` and
-    /// `saturation` in [0, 1]; `estimator` by [`EstimatorParams::validate`] (its field
-    /// named as `estimator.<field>`). `seed` is free. O(1).
+    /// `saturation` in [0, 1]; `scored_triplets` ≤ 100 000; `estimator` by
+    /// [`EstimatorParams::validate`] (its field named as `estimator.<field>`). `seed` is
+    /// free. O(1).
     ///
     /// # Errors
     /// [`PlannerError::InvalidParam`] / [`PlannerError::NonFinite`] naming the first bad field.
@@ -110,6 +118,7 @@ impl GainParams {
         check_range("heading_sigma", self.heading_sigma, 0.0, PI)?;
         check_range("min_view_gain", self.min_view_gain, 0.0, 1.0)?;
         check_range("saturation", self.saturation, 0.0, 1.0)?;
+        check_count("scored_triplets", self.scored_triplets, 0, 100_000)?;
         self.estimator
             .validate()
             .map_err(|e| crate::error::qmap_within("estimator", e))

@@ -154,6 +154,13 @@ fn params_validate_accepts_defaults_and_names_bad_fields() {
         ),
         (
             GainParams {
+                scored_triplets: usize::MAX,
+                ..d()
+            },
+            "scored_triplets",
+        ),
+        (
+            GainParams {
                 estimator: est,
                 ..d()
             },
@@ -353,4 +360,38 @@ fn unknown_landmark_is_an_error() {
     let p = GainParams::default();
     let bank = NoiseBank::new(&p);
     assert!(expected_triplet_posterior(&[1, 2, 9], None, &lms(), [0.0, 0.0], &p, &bank).is_err());
+}
+
+#[test]
+fn stage_a_scores_the_least_known_triplets_up_to_the_cap() {
+    let l = lms();
+    let mut map = TripletMap::new(0.2);
+    map.record_view([3.0, -1.0], &[1, 2, 3, 4]);
+    // Four triplets in view: one saturated, three below in level 0.1 < 0.3 < 0.5.
+    map.set_isc([1, 2, 3], 0.9).unwrap();
+    map.set_isc([1, 2, 4], 0.5).unwrap();
+    map.set_isc([1, 3, 4], 0.1).unwrap();
+    map.set_isc([2, 3, 4], 0.3).unwrap();
+    let q = [0.5, 4.0];
+    let all = GainParams {
+        scored_triplets: 0,
+        ..GainParams::default()
+    };
+    let ctx = GainContext::new(&l, &map, &all, 6.0);
+    let (in_view, seen) = ctx.visible_posteriors(q, &[1, 2, 3, 4]);
+    assert_eq!(in_view, 4);
+    assert_eq!(seen.len(), 3, "the saturated one is not scored");
+    let two = GainParams {
+        scored_triplets: 2,
+        ..GainParams::default()
+    };
+    let ctx2 = GainContext::new(&l, &map, &two, 6.0);
+    let (in_view2, seen2) = ctx2.visible_posteriors(q, &[1, 2, 3, 4]);
+    assert_eq!(in_view2, 4);
+    let keys: Vec<Tri> = seen2.iter().map(|s| s.t).collect();
+    // Dense indices of ids 1..=4 are 0..=3; {1,3,4} and {2,3,4} are the least known.
+    assert_eq!(keys, vec![[0, 2, 3], [1, 2, 3]]);
+    let g = ctx2.gain(q, &[1, 2, 3, 4]);
+    assert_eq!(g.triplets_seen, 4);
+    assert!(g.observed <= ctx.gain(q, &[1, 2, 3, 4]).observed + 1e-12);
 }
