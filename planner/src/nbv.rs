@@ -443,16 +443,21 @@ pub fn decide(
         .filter_map(|((c, v), k)| k.then_some((c, v)))
         .collect();
     let gctx = GainContext::new(&gauss, ctx.map, &params.gain, sensor.max_range);
+    let requests: Vec<([f64; 2], &[u32])> = work
+        .iter()
+        .map(|(c, v)| (c.pose.xy(), v.as_slice()))
+        .collect();
+    let gains = gctx.gain_batch(&requests);
     let mut scored: Vec<ScoredCandidate> = work
-        .into_par_iter()
-        .map(|(c, visible)| -> Result<ScoredCandidate, PlannerError> {
-            let mut gain = gctx.gain(c.pose.xy(), &visible);
+        .into_iter()
+        .zip(gains)
+        .map(|((c, visible), mut gain)| {
             if let CandidateKind::Frontier(i) = c.kind {
                 gain.explore = params.explore_weight
                     * ctx.frontiers.get(i).map(|f| f.size.max(0.0)).unwrap_or(0.0);
             }
             let score = params.info_weight * gain.total() - params.path_weight * c.path_cost;
-            Ok(ScoredCandidate {
+            ScoredCandidate {
                 pose: c.pose,
                 kind: c.kind,
                 visible,
@@ -460,9 +465,9 @@ pub fn decide(
                 path_cost: c.path_cost,
                 collision: None,
                 score,
-            })
+            }
         })
-        .collect::<Result<Vec<_>, _>>()?;
+        .collect();
     let by_score = |a: &ScoredCandidate, b: &ScoredCandidate| {
         b.score
             .total_cmp(&a.score)

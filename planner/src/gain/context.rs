@@ -41,12 +41,9 @@ pub struct GainContext<'a> {
     /// Known triplets (level > 0) by each of their three landmark pairs: the third
     /// landmark and the level, sorted by the third.
     pub(super) pairs: FxHashMap<[usize; 2], Vec<(usize, f64)>>,
-    /// For a known triplet on pair (b, w) with third landmark a, keyed by ((b, w), a): the
-    /// other known thirds d on the pair whose composition targets {a, b, d} / {a, w, d}
-    /// are not known (with their present composition level). The composed gain of a
-    /// candidate visits only these: in a well-observed map nearly every target of two
-    /// known triplets is known itself, and skipping those was most of stage A's time.
-    open: FxHashMap<PairThird, Vec<OpenSource>>,
+    /// Every recorded view position, by grid cell of side `spacing`: a candidate with no
+    /// recorded view within the spacing skips the per-triplet redundancy test.
+    view_grid: FxHashMap<[i64; 2], Vec<[f64; 2]>>,
     /// Triplets whose present ISC is at least this are not re-evaluated
     /// ([`GainParams::saturation`]).
     pub saturation: f64,
@@ -103,7 +100,7 @@ impl<'a> GainContext<'a> {
             pre: Mutex::new(FxHashMap::default()),
             rec: FxHashMap::default(),
             pairs: FxHashMap::default(),
-            open: FxHashMap::default(),
+            view_grid: FxHashMap::default(),
             saturation: params.saturation,
             gauss: ids.iter().map(|id| landmarks[id]).collect(),
             ids,
@@ -146,49 +143,77 @@ impl<'a> GainContext<'a> {
         }
         ctx.pairs = pairs;
         ctx.composed = sparse_composition_levels(&ctx.pairs, &ctx.levels, params.alpha);
-        ctx.open = ctx.open_sources();
+        if ctx.spacing > 0.0 {
+            for (_, r) in &recorded {
+                for v in &r.views {
+                    ctx.view_grid.entry(ctx.cell(*v)).or_default().push(*v);
+                }
+            }
+        }
         ctx
     }
 
-    /// The open-target index ([`GainContext::open`]) from the pair index, the levels and
-    /// the composition levels. O(Σ_pairs m_p²) lookups, in parallel over pairs (the
-    /// result is a map, independent of the order it is built in).
-    fn open_sources(&self) -> FxHashMap<PairThird, Vec<OpenSource>> {
+    /// The view-grid cell of a position.
+    fn cell(&self, p: [f64; 2]) -> [i64; 2] {
+        [
+            (p[0] / self.spacing).floor() as i64,
+            (p[1] / self.spacing).floor() as i64,
+        ]
+    }
+
+    /// Whether some recorded view lies closer than the map's spacing to `q`. O(k) for k
+    /// views in the 3×3 cells around `q`.
+    fn near_a_view(&self, q: [f64; 2]) -> bool {
+        if self.spacing <= 0.0 {
+            return false;
+        }
+        let [cx, cy] = self.cell(q);
+        (-1..=1).any(|dx| {
+            (-1..=1).any(|dy| {
+                self.view_grid
+                    .get(&[cx + dx, cy + dy])
+                    .is_some_and(|vs| vs.iter().any(|v| dist(*v, q) < self.spacing))
+            })
+        })
+    }
+
+    /// The open-target lists ([`OpenLists`]) of every (pair, third) of the triplets in
+    /// `changed` (all candidates' changed triplets of a batch): for the pair (b, w) and the
+    /// third landmark a, the known thirds d on the pair whose composition targets
+    /// {a, b, d} / {a, w, d} are not known, with their present composition levels. In a
+    /// well-observed map most targets of two known triplets are known themselves; the
+    /// composed gain of a candidate then visits only the open ones. Built once per batch
+    /// for the pairs the candidates touch, in parallel (the result is a map, independent
+    /// of the build order). O(P·m) lookups for P distinct (pair, third) keys.
+    pub(super) fn open_lists<'c>(&self, changed: impl Iterator<Item = &'c Tri>) -> OpenLists {
         use rayon::prelude::*;
-        let mut keys: Vec<[usize; 2]> = self.pairs.keys().copied().collect();
+        let mut keys: Vec<PairThird> = changed.flat_map(|&t| tri_pairs(t)).collect();
         keys.sort_unstable();
-        let lists: Vec<Vec<(PairThird, Vec<OpenSource>)>> = keys
-            .par_iter()
-            .map(|&[b, w]| {
-                let list = &self.pairs[&[b, w]];
-                let mut out = Vec::new();
-                for &(a, _) in list {
-                    let mut open = Vec::new();
-                    for &(d, level) in list {
-                        if d == a {
-                            continue;
-                        }
-                        let mut targets = [None, None];
-                        for (slot, target) in
-                            targets.iter_mut().zip([sort3(a, b, d), sort3(a, w, d)])
-                        {
-                            if !self.levels.contains_key(&target) {
-                                let now = self.composed.get(&target).copied().unwrap_or(0.0);
-                                *slot = Some((target, now));
-                            }
-                        }
-                        if targets.iter().any(Option::is_some) {
-                            open.push(OpenSource { d, level, targets });
+        keys.dedup();
+        keys.par_iter()
+            .filter_map(|&([b, w], a)| {
+                let list = self.pairs.get(&[b, w])?;
+                let mut open = Vec::new();
+                for &(d, level) in list {
+                    if d == a {
+                        continue;
+                    }
+                    let mut targets = [None, None];
+                    for (slot, target) in targets.iter_mut().zip([sort3(a, b, d), sort3(a, w, d)]) {
+                        if !self.levels.contains_key(&target) {
+                            let now = self.composed.get(&target).copied().unwrap_or(0.0);
+                            *slot = Some((target, now));
                         }
                     }
-                    if !open.is_empty() {
-                        out.push((([b, w], a), open));
+                    if targets.iter().any(Option::is_some) {
+                        open.push(OpenSource { d, level, targets });
                     }
                 }
-                out
+                (!open.is_empty()).then_some((([b, w], a), open))
             })
-            .collect();
-        lists.into_iter().flatten().collect()
+            .collect::<Vec<_>>()
+            .into_iter()
+            .collect()
     }
 
     /// Present level of a triplet (0 when unknown).
@@ -319,14 +344,16 @@ impl<'a> GainContext<'a> {
         vi.dedup();
         let mut in_view = 0usize;
         let mut open: Vec<(f64, Tri)> = Vec::new();
+        let near = self.near_a_view(q);
         for a in 0..vi.len() {
             for b in a + 1..vi.len() {
                 for c in b + 1..vi.len() {
                     let t = [vi[a], vi[b], vi[c]];
-                    let redundant = self
-                        .rec
-                        .get(&t)
-                        .is_some_and(|r| r.views.iter().any(|v| dist(*v, q) < self.spacing));
+                    let redundant = near
+                        && self
+                            .rec
+                            .get(&t)
+                            .is_some_and(|r| r.views.iter().any(|v| dist(*v, q) < self.spacing));
                     if redundant {
                         continue;
                     }
@@ -363,22 +390,45 @@ impl<'a> GainContext<'a> {
 
     /// Gain terms of a viewpoint `q` that sees `visible` (ids, ascending): the exploit term
     /// over the triplets among them and the one-step composed gain on unseen triplets
-    /// (stage A, the surrogate). O(T_v·S_o·S_i + T_v·n·log T_v).
+    /// (stage A, the surrogate); [`GainContext::gain_batch`] of one candidate.
     pub fn gain(&self, q: [f64; 2], visible: &[u32]) -> GainTerms {
-        let (in_view, seen) = self.visible_posteriors(q, visible);
-        let mut terms = GainTerms {
-            triplets_seen: in_view,
-            ..GainTerms::default()
-        };
-        let mut changed: Vec<(Tri, f64)> = Vec::new();
-        for s in &seen {
-            terms.observed += (s.post - s.present).max(0.0);
-            if s.post > self.level(&s.t) + 1e-12 {
-                changed.push((s.t, s.post));
-            }
-        }
-        terms.composed = self.composed_gain(changed);
-        terms
+        self.gain_batch(&[(q, visible)]).pop().unwrap_or_default()
+    }
+
+    /// Stage-A gain terms ([`GainContext::gain`]) of a batch of viewpoints, each given as
+    /// its position and the landmark ids it would see: the posteriors of every candidate
+    /// in parallel, then the open-target lists of the pairs they touch, then the composed
+    /// gains in parallel; collected in order, so the result does not depend on the thread
+    /// count. O(K·(T_v + M·S_o·S_i + M·o)) for K candidates, T_v triplets in view, M
+    /// scored and o open targets per pair.
+    pub fn gain_batch(&self, candidates: &[([f64; 2], &[u32])]) -> Vec<GainTerms> {
+        use rayon::prelude::*;
+        let stage_a: Vec<(GainTerms, Vec<(Tri, f64)>)> = candidates
+            .par_iter()
+            .map(|(q, visible)| {
+                let (in_view, seen) = self.visible_posteriors(*q, visible);
+                let mut terms = GainTerms {
+                    triplets_seen: in_view,
+                    ..GainTerms::default()
+                };
+                let mut changed: Vec<(Tri, f64)> = Vec::new();
+                for s in &seen {
+                    terms.observed += (s.post - s.present).max(0.0);
+                    if s.post > self.level(&s.t) + 1e-12 {
+                        changed.push((s.t, s.post));
+                    }
+                }
+                (terms, changed)
+            })
+            .collect();
+        let open = self.open_lists(stage_a.iter().flat_map(|(_, c)| c.iter().map(|x| &x.0)));
+        stage_a
+            .into_par_iter()
+            .map(|(mut terms, changed)| {
+                terms.composed = self.composed_gain(changed, &open);
+                terms
+            })
+            .collect()
     }
 
     /// Weighted increase of the composition levels of unseen triplets when the triplets in
@@ -386,7 +436,7 @@ impl<'a> GainContext<'a> {
     /// source with every known or changed triplet sharing one of its pairs (from the pair
     /// index). O(C·(m + C) + R·log R) for C changed triplets, m known triplets per pair
     /// and R raised targets.
-    pub(super) fn composed_gain(&self, mut changed: Vec<(Tri, f64)>) -> f64 {
+    pub(super) fn composed_gain(&self, mut changed: Vec<(Tri, f64)>, open: &OpenLists) -> f64 {
         if self.params.composition_weight <= 0.0 || changed.is_empty() {
             return 0.0;
         }
@@ -412,36 +462,24 @@ impl<'a> GainContext<'a> {
         };
         changed.sort_by_key(|c| c.0);
         for &(t, l1) in &changed {
-            let t_known = self.levels.contains_key(&t);
             for ([b, w], a) in tri_pairs(t) {
                 // Sources on the pair (b, w): the known ones (at their new level if they
-                // changed) and the changed ones that were not known. For a known t, the
-                // known sources come from the open-target index (the others reach only
-                // known targets, which are skipped below anyway).
-                let new = fresh.get(&[b, w]).map(Vec::as_slice).unwrap_or(&[]);
-                let known: &[(usize, f64)] = if t_known {
-                    for o in self
-                        .open
-                        .get(&([b, w], a))
-                        .map(Vec::as_slice)
-                        .unwrap_or(&[])
-                    {
-                        let l2 = changed_level
-                            .get(&sort3(b, w, o.d))
-                            .copied()
-                            .unwrap_or(o.level);
-                        let v = f * (l1 + l2) / 2.0;
-                        for &(target, now) in o.targets.iter().flatten() {
-                            if v > now && !changed_level.contains_key(&target) {
-                                raise(target, v);
-                            }
+                // changed), from the open-target lists (the others reach only known
+                // targets, which gain nothing), and the changed ones that were not known.
+                for o in open.get(&([b, w], a)).map(Vec::as_slice).unwrap_or(&[]) {
+                    let l2 = changed_level
+                        .get(&sort3(b, w, o.d))
+                        .copied()
+                        .unwrap_or(o.level);
+                    let v = f * (l1 + l2) / 2.0;
+                    for &(target, now) in o.targets.iter().flatten() {
+                        if v > now && !changed_level.contains_key(&target) {
+                            raise(target, v);
                         }
                     }
-                    &[]
-                } else {
-                    self.pairs.get(&[b, w]).map(Vec::as_slice).unwrap_or(&[])
-                };
-                for &(d, l_old) in known.iter().chain(new) {
+                }
+                let new = fresh.get(&[b, w]).map(Vec::as_slice).unwrap_or(&[]);
+                for &(d, l_old) in new {
                     if d == a {
                         continue;
                     }
@@ -484,14 +522,17 @@ pub(super) struct SeenTriplet {
     pub(super) post: f64,
 }
 
-/// A landmark pair (b, w) and the third landmark a of a known triplet on it.
+/// A landmark pair (b, w) and the third landmark a of a triplet on it.
 type PairThird = ([usize; 2], usize);
 
-/// A known source of an open composition target (see [`GainContext::open`]): the third
+/// The open-target lists of a batch ([`GainContext::open_lists`]).
+pub(super) type OpenLists = FxHashMap<PairThird, Vec<OpenSource>>;
+
+/// A known source of an open composition target (see [`GainContext::open_lists`]): the third
 /// landmark d, the present level of {b, w, d}, and the open targets {a, b, d} / {a, w, d}
 /// with their present composition level.
 #[derive(Debug, Clone, Copy)]
-struct OpenSource {
+pub(super) struct OpenSource {
     d: usize,
     level: f64,
     targets: [Option<(Tri, f64)>; 2],

@@ -171,7 +171,8 @@ impl GainContext<'_> {
         for (&(ci, k), r) in jobs.iter().zip(results) {
             stage_b[ci][k] = Some(r);
         }
-        seen.iter()
+        let partial: Vec<(GainTerms, Vec<(Tri, f64)>)> = seen
+            .iter()
             .enumerate()
             .map(|(ci, (in_view, st))| {
                 let mut terms = GainTerms {
@@ -194,7 +195,14 @@ impl GainContext<'_> {
                         changed.push((s.t, post));
                     }
                 }
-                terms.composed = self.composed_gain(changed);
+                (terms, changed)
+            })
+            .collect();
+        let open = self.open_lists(partial.iter().flat_map(|(_, c)| c.iter().map(|x| &x.0)));
+        partial
+            .into_par_iter()
+            .map(|(mut terms, changed)| {
+                terms.composed = self.composed_gain(changed, &open);
                 terms
             })
             .collect()
