@@ -34,7 +34,7 @@
 //! so the result does not depend on the thread count).
 //!
 //! **The kept graph (co-visibility neighbourhood).** Two landmarks are co-visible when a
-//! keyframe saw both; each landmark keeps as neighbours the `neighbours` (default 12)
+//! keyframe saw both; each landmark keeps as neighbours the `neighbours` (default 16)
 //! landmarks it was seen together with in the most keyframes (ties to the lower id), and
 //! a pair is kept when either end keeps it (kept pairs are never dropped). The graph's
 //! nodes are the observed triplets and every canonical triplet whose three pairs are kept
@@ -184,9 +184,9 @@ impl Default for QualMapParams {
             compose: true,
             fast_sigma_scale: 1.0,
             dense: false,
-            neighbours: 12,
+            neighbours: 16,
             incremental: true,
-            repropagate_hops: 2,
+            repropagate_hops: 3,
             query_landmarks: 12,
         }
     }
