@@ -69,6 +69,21 @@ pub struct BenchRun {
     pub observed: crate::record::SourceScore,
     /// Proper scores of the composed estimates at the end.
     pub composed: crate::record::SourceScore,
+    /// Proper scores of the metric-only estimates at the end.
+    #[serde(default)]
+    pub metric: crate::record::SourceScore,
+    /// Proper scores of the fused estimates at the end.
+    #[serde(default)]
+    pub fused: crate::record::SourceScore,
+    /// Proper scores of every predicted estimate at the end.
+    #[serde(default)]
+    pub predicted: crate::record::SourceScore,
+    /// Anchor "metric only": the same map's predictions from the metric belief alone.
+    #[serde(default)]
+    pub anchor_metric_only: crate::record::SourceScore,
+    /// Anchor "composition only": the same map's predictions by composition alone.
+    #[serde(default)]
+    pub anchor_composition_only: crate::record::SourceScore,
 }
 
 impl BenchRun {
@@ -114,6 +129,11 @@ impl BenchRun {
             decisions: rec.steps.len(),
             observed: f.observed,
             composed: f.composed,
+            metric: f.metric,
+            fused: f.fused,
+            predicted: f.predicted,
+            anchor_metric_only: rec.anchors.metric_only,
+            anchor_composition_only: rec.anchors.composition_only,
             stop_reason: rec.stop_reason.clone(),
             elapsed_ms: rec.elapsed_ms,
             curve,

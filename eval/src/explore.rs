@@ -362,6 +362,19 @@ pub fn explore_with_map(
     ex.propagate()?;
     let estimates = ex.qualmap().estimates();
     let final_score = score_estimates(&truth, &estimates)?;
+    let mut anchors = crate::record::Anchors::default();
+    // The anchors: the same map's predictions by the metric belief alone and by
+    // composition alone (the seed's map), on the same views.
+    for (prediction, slot) in [
+        (qmap::qualmap::Prediction::Metric, &mut anchors.metric_only),
+        (
+            qmap::qualmap::Prediction::Composition,
+            &mut anchors.composition_only,
+        ),
+    ] {
+        let est = ex.qualmap().estimates_with(prediction, ex.belief())?;
+        *slot = score_estimates(&truth, &est)?.predicted;
+    }
     debug_assert_eq!(final_score.triplets_total, canonical_triplets(world).len());
     let trajectory: Vec<[f64; 3]> = sim
         .trajectory()
@@ -399,6 +412,7 @@ pub fn explore_with_map(
         tfg_edges: ex.surfaces().edges(),
         tfg_vertices: ex.surfaces().vertex_count(),
         elapsed_ms: started.elapsed().as_secs_f64() * 1000.0,
+        anchors,
     };
     Ok((record, robot_map))
 }

@@ -313,7 +313,7 @@ fn bench_draw<DB: DrawingBackend>(
     Ok(())
 }
 
-/// Reliability diagrams as SVG: for the observed and the composed estimates, accuracy
+/// Reliability diagrams as SVG: for the observed and the predicted estimates, accuracy
 /// against mean top probability per bin, one line per `(name, observed, composed)` entry
 /// (a policy), with the diagonal of perfect calibration; ECE in the legend. `O(bins)`.
 pub fn reliability_svg(
@@ -337,7 +337,7 @@ pub fn reliability_svg(
                 .map_err(e)?;
             let panels = root.split_evenly((1, 2));
             for (pi, area) in panels.iter().enumerate() {
-                let label = if pi == 0 { "observed" } else { "composed" };
+                let label = if pi == 0 { "observed" } else { "predicted" };
                 let mut chart = ChartBuilder::on(area)
                     .margin(12)
                     .x_label_area_size(35)

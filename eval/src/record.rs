@@ -14,6 +14,9 @@
 //! (observed, composed), [`SourceScore`] gives the proper scores: accuracy, Brier
 //! `Σᵢ (Pᵢ − [i = g])²` (uniform = 0.95), log score `ln max(P_g, 10⁻⁶)`, and the expected
 //! calibration error over 10 bins of the top probability with its reliability diagram.
+//! The sources are observed, composed, metric and fused; `predicted` pools the last
+//! three (every estimate not observed), and the two anchors score the predictions of the
+//! same map by the metric belief alone and by composition alone.
 
 use std::collections::BTreeMap;
 
@@ -46,9 +49,30 @@ pub struct FinalScore {
     /// Proper scores of the observed estimates.
     #[serde(default)]
     pub observed: SourceScore,
-    /// Proper scores of the composed (predicted) estimates.
+    /// Proper scores of the estimates composition alone predicted (`Source::Composed`).
     #[serde(default)]
     pub composed: SourceScore,
+    /// Proper scores of the estimates the metric belief alone predicted
+    /// (`Source::Metric`).
+    #[serde(default)]
+    pub metric: SourceScore,
+    /// Proper scores of the estimates composition and the metric belief predicted
+    /// together (`Source::Fused`).
+    #[serde(default)]
+    pub fused: SourceScore,
+    /// Proper scores of every predicted (not observed) estimate, whatever its source.
+    #[serde(default)]
+    pub predicted: SourceScore,
+}
+
+/// The anchors of a run's map: the proper scores of the predicted (not observed)
+/// estimates the same map, on the same views, gives by one ingredient alone.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Anchors {
+    /// Every kept unobserved triplet classified from the metric belief alone.
+    pub metric_only: SourceScore,
+    /// Composition alone with the shipped table and the greedy pass (the seed's map).
+    pub composition_only: SourceScore,
 }
 
 /// Proper scores of the estimates of one source against the truth.
@@ -216,6 +240,9 @@ pub struct RunRecord {
     pub tfg_vertices: usize,
     /// Wall time of the whole run (ms).
     pub elapsed_ms: f64,
+    /// The map's anchors at the end of the run.
+    #[serde(default)]
+    pub anchors: Anchors,
 }
 
 impl RunRecord {
@@ -302,13 +329,21 @@ pub fn score_estimates(
     let (mut correct, mut obs_correct, mut isc_sum, mut dmse_sum) = (0usize, 0usize, 0.0, 0.0);
     let mut observed: Vec<(&Dist, State)> = Vec::new();
     let mut composed: Vec<(&Dist, State)> = Vec::new();
+    let mut metric: Vec<(&Dist, State)> = Vec::new();
+    let mut fused: Vec<(&Dist, State)> = Vec::new();
+    let mut predicted: Vec<(&Dist, State)> = Vec::new();
     for (id, g) in truth {
         let Some((e, d)) = by_id.get(id) else {
             continue;
         };
         match e.source {
             Source::Observed => observed.push((d, *g)),
+            Source::Metric => metric.push((d, *g)),
+            Source::Fused => fused.push((d, *g)),
             _ => composed.push((d, *g)),
+        }
+        if e.source != Source::Observed {
+            predicted.push((d, *g));
         }
         s.triplets_estimated += 1;
         let ok = d.argmax() == *g;
@@ -332,6 +367,9 @@ pub fn score_estimates(
     }
     s.observed = SourceScore::of(observed);
     s.composed = SourceScore::of(composed);
+    s.metric = SourceScore::of(metric);
+    s.fused = SourceScore::of(fused);
+    s.predicted = SourceScore::of(predicted);
     Ok(s)
 }
 

@@ -248,7 +248,17 @@ pub struct Belief {
     slots: BTreeMap<u32, usize>,
     pending: BTreeMap<u32, Pending>,
     source: PoseSource,
+    /// χ² and degrees of freedom of the last gated update's innovation.
+    last_nis: (f64, usize),
+    /// Exponentially weighted sums of the landmark innovations' χ² (capped at the gate)
+    /// and of their degrees of freedom (see [`Belief::consistency`]).
+    nis_sum: f64,
+    nis_dof: f64,
 }
+
+/// Forgetting factor per landmark measurement of [`Belief::consistency`] (a window of
+/// about 200 measurements).
+const NIS_FORGET: f64 = 0.995;
 
 /// The motion model: next pose, Jacobian F wrt the pose, Jacobian G wrt the reading.
 pub fn motion_model(pose: Pose2, odo: Odometry) -> (Pose2, Matrix3<f64>, nalgebra::Matrix3x2<f64>) {
@@ -318,6 +328,9 @@ impl Belief {
             slots: BTreeMap::new(),
             pending: BTreeMap::new(),
             source: PoseSource::Slam,
+            last_nis: (0.0, 0),
+            nis_sum: 0.0,
+            nis_dof: 0.0,
         })
     }
 
@@ -529,7 +542,43 @@ impl Belief {
         let rmat = DMatrix::from_diagonal(&DVector::from_vec(rdiag));
         let ph = &self.cov * h.transpose();
         let s = &h * &ph + &rmat;
-        self.gated_update(&ph, s, &DVector::from_vec(innov), "innovation covariance")
+        let ok = self.gated_update(&ph, s, &DVector::from_vec(innov), "innovation covariance")?;
+        let (d2, dof) = self.last_nis;
+        let cap = if self.params.gate > 0.0 {
+            self.params.gate
+        } else {
+            f64::INFINITY
+        };
+        self.nis_sum = NIS_FORGET * self.nis_sum + d2.min(cap);
+        self.nis_dof = NIS_FORGET * self.nis_dof + dof as f64;
+        Ok(ok)
+    }
+
+    /// The filter's own consistency: the mean normalised innovation squared per degree
+    /// of freedom of its recent landmark measurements (χ² of each innovation against its
+    /// predicted covariance, capped at the gate, weighted by `0.995^age`). A consistent
+    /// filter gives about 1; above 1 its covariance is too small for what it measures.
+    /// 1 before the first measurement. `O(1)`.
+    pub fn consistency(&self) -> f64 {
+        if self.nis_dof > 0.0 {
+            self.nis_sum / self.nis_dof
+        } else {
+            1.0
+        }
+    }
+
+    /// Mean `[xa, ya, xb, yb, xc, yc]` and covariance of the positions of three
+    /// landmarks, `None` when one is not in the state. `O(1)`.
+    pub fn landmarks_gaussian(&self, ids: [u32; 3]) -> Option<([f64; 6], [[f64; 6]; 6])> {
+        let mut idx = [0usize; 6];
+        for (k, id) in ids.iter().enumerate() {
+            let s = *self.slots.get(id)?;
+            idx[2 * k] = 3 + 2 * s;
+            idx[2 * k + 1] = 4 + 2 * s;
+        }
+        let mean = std::array::from_fn(|i| self.mean[idx[i]]);
+        let cov = std::array::from_fn(|r| std::array::from_fn(|c| self.cov[(idx[r], idx[c])]));
+        Some((mean, cov))
     }
 
     /// The gated EKF correction shared by every update: with `ph` = P Hᵀ, the innovation
@@ -547,6 +596,7 @@ impl Belief {
             .ok_or_else(|| PlannerError::NotPositiveDefinite(what.into()))?
             .inverse();
         let d2 = (nu.transpose() * &s_inv * nu)[(0, 0)];
+        self.last_nis = (d2, nu.len());
         if self.params.gate > 0.0 && d2 > self.params.gate {
             return Ok(false);
         }
@@ -671,6 +721,20 @@ fn check_psd(name: &str, m: &DMatrix<f64>) -> Result<(), PlannerError> {
         return Err(PlannerError::NotPositiveDefinite(name.to_string()));
     }
     Ok(())
+}
+
+/// The metric belief as the qualitative map reads it (for the triplets never seen
+/// together).
+impl qmap::qualmap::MetricBelief for Belief {
+    fn landmarks_gaussian(&self, ids: [u32; 3]) -> Option<([f64; 6], [[f64; 6]; 6])> {
+        Belief::landmarks_gaussian(self, ids)
+    }
+    fn consistency(&self) -> f64 {
+        Belief::consistency(self)
+    }
+    fn landmark_position(&self, id: u32) -> Option<[f64; 2]> {
+        self.landmark(id).map(|(p, _)| p)
+    }
 }
 
 #[cfg(test)]

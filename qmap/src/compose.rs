@@ -521,6 +521,47 @@ pub fn default_table() -> &'static CompositionTable {
     })
 }
 
+/// Samples per `(i, j)` pair of the tables [`scaled_table`] generates.
+pub const SCALED_SAMPLES: u32 = 4_000;
+
+/// The sampling box of half-size `s` baselines: `[−s, s, −s, s + 1]` (the default box is
+/// `s` = 2). `O(1)`.
+pub fn scaled_box(s: f64) -> [f64; 4] {
+    [-s, s, -s, s + 1.0]
+}
+
+/// The composition table for C and D uniform in the box [`scaled_box`]`(s)`: the shipped
+/// table for `s` = 2, otherwise generated on first use ([`SCALED_SAMPLES`] per pair,
+/// seed 0; about 3·10⁶ classifications) and kept for the life of the process (one table
+/// per distinct `s`). Errors when `s` is not finite or not in `[1, 64]`. `O(1)` after the
+/// first call for `s`.
+pub fn scaled_table(s: f64) -> Result<&'static CompositionTable, QmapError> {
+    use std::collections::BTreeMap;
+    use std::sync::Mutex;
+    if !(s.is_finite() && (1.0..=64.0).contains(&s)) {
+        return Err(QmapError::param("table scale", "must be in [1, 64]"));
+    }
+    if scaled_box(s) == DEFAULT_BOX {
+        return Ok(default_table());
+    }
+    static CACHE: OnceLock<Mutex<BTreeMap<u64, &'static CompositionTable>>> = OnceLock::new();
+    let cache = CACHE.get_or_init(|| Mutex::new(BTreeMap::new()));
+    let mut c = cache
+        .lock()
+        .map_err(|_| QmapError::Table("table cache poisoned".into()))?;
+    if let Some(t) = c.get(&s.to_bits()) {
+        return Ok(t);
+    }
+    let t = CompositionTable::generate(&TableParams {
+        samples: SCALED_SAMPLES,
+        seed: 0,
+        bbox: scaled_box(s),
+    })?;
+    let t: &'static CompositionTable = Box::leak(Box::new(t));
+    c.insert(s.to_bits(), t);
+    Ok(t)
+}
+
 /// The default table's decoding result (for tests and diagnostics).
 pub fn decode_default() -> Result<CompositionTable, QmapError> {
     CompositionTable::from_bytes(DEFAULT_BYTES)

@@ -157,6 +157,8 @@ pub struct TripletGraph {
     factors: Vec<NodeIndex>,
     link_keys: HashSet<[u32; 2]>,
     links: Vec<NodeIndex>,
+    /// The composition table of the factors (`None`: the default table).
+    table: Option<&'static crate::compose::CompositionTable>,
 }
 
 impl Default for TripletGraph {
@@ -186,7 +188,14 @@ impl TripletGraph {
             factors: Vec::new(),
             link_keys: HashSet::new(),
             links: Vec::new(),
+            table: None,
         }
+    }
+
+    /// Use `table` for every composition factor from now on (`None`: the default table,
+    /// [`crate::compose::default_table`]). `O(1)`.
+    pub fn set_table(&mut self, table: Option<&'static crate::compose::CompositionTable>) {
+        self.table = table;
     }
 
     /// The options.
@@ -442,10 +451,12 @@ impl TripletGraph {
         self.model_with(&[])
     }
 
-    /// Add the default composition table as a potential of `m` and one factor per
+    /// Add the composition table (the default one unless [`TripletGraph::set_table`] chose
+    /// another) as a potential of `m` and one factor per
     /// composition node (variables = triplet indices). `O(F)`.
     fn add_compositions(&self, m: &mut Model) -> Result<(), QmapError> {
-        let comp = m.add_potential(default_table().potential())?;
+        let table = self.table.unwrap_or_else(default_table);
+        let comp = m.add_potential(table.potential())?;
         for &f in &self.factors {
             if let GNode::Composition { vars } = &self.graph[f] {
                 m.add_factor(

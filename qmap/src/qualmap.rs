@@ -50,6 +50,30 @@
 //! steps of an observation that changed or of a new node, and pins the other composed
 //! marginals as evidence.
 //!
+//! **Prediction from the metric belief.** The robot also has a metric belief (a filter
+//! over the landmark positions, read through the small trait [`MetricBelief`]). With
+//! [`QualMapParams::prediction`] `fused` (the default) or `metric`,
+//! [`QualMap::propagate_in_loop`] classifies, for every kept triplet not observed, draws
+//! of the filter's joint Gaussian of its three landmarks into the 20 states
+//! ([`classify_gaussian`]: `metric_samples` draws from a per-triplet seeded `ChaCha8Rng`,
+//! `metric_pseudocount` added to every state), the covariance first multiplied by the
+//! filter's own consistency (its mean normalised innovation squared per degree of
+//! freedom, when above 1: a filter whose innovations are larger than it predicts is
+//! over-confident by about that factor). The prediction is that classification alone
+//! (`metric`) or `p ∝ c^w · m` with the composed marginal `c` (`fused`,
+//! `w` = `compose_weight`); composition alone answers where the filter does not hold
+//! the three landmarks. The composed marginals themselves stay composition alone (what
+//! [`QualMap::composed`] returns and the incremental pass pins), so the metric evidence
+//! enters each triplet once and never circulates through the graph's loops. A
+//! classification is reused until the Gaussian moves by more than the Monte Carlo error
+//! (means by 0.1 σ, σ or the inflation by 5 %): a propagation costs `O(kept triplets)`
+//! look-ups plus `O(metric_samples)` per triplet whose landmarks moved.
+//! `prediction = composition` is the seed's qualitative map.
+//!
+//! **Scale of the composition table.** The table assumes C and D uniform in a box of
+//! `table_scale` baselines (2, the shipped table); `table_scale_from_spread` picks the box
+//! from the landmarks' estimated spread instead (see the field).
+//!
 //! **Queries.** [`QualMap::query`] answers any canonical triplet of landmarks seen: from
 //! the kept graph when it holds it, else by composing along short chains on a small local
 //! graph (the three landmarks, those on the shortest kept co-visibility paths between
@@ -78,6 +102,58 @@ pub enum Source {
     Observed,
     /// Predicted by composition from other triplets.
     Composed,
+    /// Predicted from the metric belief alone (samples of the filter's joint Gaussian of
+    /// the three landmarks, classified).
+    Metric,
+    /// Predicted by composition and the metric belief together (see
+    /// [`Prediction::Fused`]).
+    Fused,
+}
+
+/// How the map predicts the kept triplets never seen together.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Prediction {
+    /// Composition on the triplet graph only (the seed's qualitative map).
+    Composition,
+    /// The metric belief only: every kept unobserved triplet classified from samples of
+    /// the filter's joint landmark Gaussian (an anchor: no composition is used).
+    Metric,
+    /// Both: the composed marginal `c` tempered by `compose_weight` times the metric
+    /// classification `m`, `p ∝ c^w · m`; either alone where the other has no answer.
+    Fused,
+}
+
+/// Which propagation the map runs in the loop ([`QualMap::propagate_in_loop`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Propagation {
+    /// The seed's greedy single pass (one composition path per triplet; incremental).
+    Greedy,
+    /// Damped loopy belief propagation over the whole graph (every composition path,
+    /// messages instead of one path: `crate::propagate::loopy_bp` with its defaults).
+    LoopyBp,
+}
+
+/// The metric belief as the qualitative map reads it: the filter's Gaussian over the
+/// positions of three landmarks, and how consistent the filter has been.
+pub trait MetricBelief {
+    /// Mean `[xa, ya, xb, yb, xc, yc]` and covariance (row-major 6×6) of the positions of
+    /// landmarks `ids`, `None` when any of them is not in the filter.
+    fn landmarks_gaussian(&self, ids: [u32; 3]) -> Option<([f64; 6], [[f64; 6]; 6])>;
+    /// The filter's own consistency: the mean normalised innovation squared per degree of
+    /// freedom of its recent updates (1 for a consistent filter, above 1 when its
+    /// covariance is too small for the innovations it sees). Default 1.
+    fn consistency(&self) -> f64 {
+        1.0
+    }
+    /// The mean position of one landmark, `None` when it is not in the filter (used to
+    /// estimate the scene's spread, [`QualMapParams::table_scale_from_spread`]). Default
+    /// `None`.
+    fn landmark_position(&self, id: u32) -> Option<[f64; 2]> {
+        let _ = id;
+        None
+    }
 }
 
 /// One entry of the qualitative map as reported (e.g. in a run record).
@@ -161,6 +237,37 @@ pub struct QualMapParams {
     /// triplet outside the kept graph (its three landmarks and those on the shortest
     /// co-visibility paths between them).
     pub query_landmarks: usize,
+    /// How kept triplets never seen together are predicted (with a metric belief, see
+    /// [`QualMap::propagate_in_loop`]; without one, composition only).
+    pub prediction: Prediction,
+    /// The propagation [`QualMap::propagate_in_loop`] runs.
+    pub propagation: Propagation,
+    /// Draws of the joint landmark Gaussian per metric classification.
+    pub metric_samples: usize,
+    /// Pseudo-count added to every state's count of the metric classification (a small
+    /// smoothing: no state gets probability 0 from a finite sample).
+    pub metric_pseudocount: f64,
+    /// Inflate the landmark covariance by the filter's own consistency
+    /// ([`MetricBelief::consistency`], when above 1) before sampling.
+    pub metric_temper: bool,
+    /// A fixed factor (≥ 1) on the landmark covariance before sampling, on top of the
+    /// tempering.
+    pub metric_inflation: f64,
+    /// Half-size `s` (in baselines) of the box the composition table assumes C and D
+    /// uniform in: `[−s, s] × [−s, s + 1]` (2 = the shipped table; another value is
+    /// generated on first use by `crate::compose::scaled_table`, in `[1, 64]`).
+    pub table_scale: f64,
+    /// In [`QualMap::propagate_in_loop`]: choose the box from the landmarks' estimated
+    /// spread instead of `table_scale`: the 75th percentile, over the kept triplets, of
+    /// `max(|AC|, |BC|) / |AB|` from the filter's landmark means, snapped to the nearest
+    /// of 2, 4, 8, 16 (in log; a change re-propagates the whole graph).
+    pub table_scale_from_spread: bool,
+    /// Exponent `w` of the composed marginal in the fused prediction `p ∝ c^w · m`
+    /// (0 ignores composition where the metric belief answers, 1 multiplies the two as
+    /// independent evidence). Default 0, by measurement: in the loop the metric
+    /// classification is far sharper and better calibrated than composition, and
+    /// multiplying in the composed marginal (`w` = 1) only raised the Brier score.
+    pub compose_weight: f64,
 }
 
 impl Default for QualMapParams {
@@ -188,6 +295,15 @@ impl Default for QualMapParams {
             incremental: true,
             repropagate_hops: 2,
             query_landmarks: 12,
+            prediction: Prediction::Fused,
+            propagation: Propagation::Greedy,
+            metric_samples: 400,
+            metric_pseudocount: 0.05,
+            metric_temper: true,
+            metric_inflation: 1.0,
+            compose_weight: 0.0,
+            table_scale: 2.0,
+            table_scale_from_spread: false,
         }
     }
 }
@@ -214,6 +330,36 @@ impl QualMapParams {
             return Err(QmapError::param(
                 "qualmap.query_landmarks",
                 "must be in 3..=12",
+            ));
+        }
+        if !(16..=100_000).contains(&self.metric_samples) {
+            return Err(QmapError::param(
+                "qualmap.metric_samples",
+                "must be in 16..=100000",
+            ));
+        }
+        if !(self.metric_pseudocount.is_finite() && self.metric_pseudocount > 0.0) {
+            return Err(QmapError::param(
+                "qualmap.metric_pseudocount",
+                "must be a finite number > 0",
+            ));
+        }
+        if !(self.metric_inflation.is_finite() && self.metric_inflation >= 1.0) {
+            return Err(QmapError::param(
+                "qualmap.metric_inflation",
+                "must be a finite number >= 1",
+            ));
+        }
+        if !(self.compose_weight.is_finite() && (0.0..=1.0).contains(&self.compose_weight)) {
+            return Err(QmapError::param(
+                "qualmap.compose_weight",
+                "must be in [0, 1]",
+            ));
+        }
+        if !(self.table_scale.is_finite() && (1.0..=64.0).contains(&self.table_scale)) {
+            return Err(QmapError::param(
+                "qualmap.table_scale",
+                "must be in [1, 64]",
             ));
         }
         if !(self.min_baseline.is_finite() && self.min_baseline >= 0.0) {
@@ -380,6 +526,108 @@ pub struct QualMap {
     changed_obs: BTreeSet<TripletId>,
     /// Answers of [`QualMap::query`] since the last propagation.
     cache: QueryCache,
+    /// Metric classifications of kept unobserved triplets, with the Gaussian they came from.
+    metric: BTreeMap<TripletId, MetricEntry>,
+    /// The map's prediction of the kept unobserved triplets as of the last
+    /// [`QualMap::propagate_with_metric`] (empty after a plain [`QualMap::propagate`]).
+    predicted: BTreeMap<TripletId, (Dist, Source)>,
+    /// Box half-size of the table the graph composes with now.
+    table_scale: f64,
+}
+
+/// One metric classification to run: triplet, mean, covariance, σ, seed.
+type MetricJob = (TripletId, [f64; 6], [[f64; 6]; 6], [f64; 6], u64);
+
+/// One metric classification run: triplet, mean, σ, result.
+type MetricDone = (TripletId, [f64; 6], [f64; 6], Option<Dist>);
+
+/// One cached metric classification: the Gaussian's mean and standard deviations, the
+/// covariance factor it was drawn with, the result.
+#[derive(Debug, Clone)]
+struct MetricEntry {
+    mean: [f64; 6],
+    sd: [f64; 6],
+    inflation: f64,
+    dist: Dist,
+}
+
+impl MetricEntry {
+    /// Whether a Gaussian with `mean`, `sd` and `inflation` classifies as this one did,
+    /// up to the Monte Carlo error: every mean within 0.1 σ, every σ and the inflation
+    /// within 5 %. `O(1)`.
+    fn fresh(&self, mean: &[f64; 6], sd: &[f64; 6], inflation: f64) -> bool {
+        (inflation / self.inflation - 1.0).abs() <= 0.05
+            && (0..6).all(|i| {
+                (mean[i] - self.mean[i]).abs() <= 0.1 * sd[i]
+                    && (sd[i] / self.sd[i].max(1e-300) - 1.0).abs() <= 0.05
+            })
+    }
+}
+
+/// Classify `samples` draws of the 6-D Gaussian `mean`, `cov` of the positions
+/// `[xa, ya, xb, yb, xc, yc]` of three landmarks into the 20 states of AB:C
+/// ([`crate::edc::classify`]); the counts plus `pseudocount` per state, normalised.
+/// The draws come from a `ChaCha8Rng` seeded with `seed` (the same input gives the same
+/// answer). A covariance that is not positive definite gets a growing diagonal jitter;
+/// `None` when it still fails, when the input is not finite, or when every draw is
+/// degenerate (A on B). `O(samples)`.
+pub fn classify_gaussian(
+    mean: &[f64; 6],
+    cov: &[[f64; 6]; 6],
+    samples: usize,
+    pseudocount: f64,
+    seed: u64,
+) -> Option<Dist> {
+    use nalgebra::{Matrix6, Vector6};
+    use rand::rngs::ChaCha8Rng;
+    use rand::{RngExt, SeedableRng};
+    use rand_distr::StandardNormal;
+    if !mean
+        .iter()
+        .chain(cov.iter().flatten())
+        .all(|v| v.is_finite())
+    {
+        return None;
+    }
+    let m = Matrix6::from_fn(|r, c| 0.5 * (cov[r][c] + cov[c][r]));
+    let scale = (m.trace() / 6.0).abs().max(1e-12);
+    let l = (0..8).find_map(|k| {
+        let jitter = if k == 0 {
+            0.0
+        } else {
+            scale * 10f64.powi(2 * k - 14)
+        };
+        (m + Matrix6::identity() * jitter).cholesky().map(|c| c.l())
+    })?;
+    let mu = Vector6::from_column_slice(mean);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut counts = [0.0f64; crate::edc::NUM_STATES];
+    let mut valid = 0usize;
+    for _ in 0..samples {
+        let z = Vector6::from_fn(|_, _| rng.sample::<f64, _>(StandardNormal));
+        let x = mu + l * z;
+        if let Ok(st) = crate::edc::classify([x[0], x[1]], [x[2], x[3]], [x[4], x[5]]) {
+            counts[st.index()] += 1.0;
+            valid += 1;
+        }
+    }
+    if valid == 0 {
+        return None;
+    }
+    for c in counts.iter_mut() {
+        *c += pseudocount;
+    }
+    Dist::from_weights(&counts).ok()
+}
+
+/// `p ∝ c^w · m` over the 20 states; `m` alone when the product vanishes. `O(20)`.
+fn fuse(c: &Dist, m: &Dist, w: f64) -> Dist {
+    let mut out = [0.0; crate::edc::NUM_STATES];
+    for (k, o) in out.iter_mut().enumerate() {
+        let ck = c.probs()[k];
+        *o = if w == 0.0 { 1.0 } else { ck.powf(w) } * m.probs()[k];
+    }
+    Dist::from_weights(&out).unwrap_or_else(|_| m.clone())
 }
 
 /// The cache of [`QualMap::query`] answers (cloning a map clones its answers).
@@ -412,6 +660,9 @@ impl QualMap {
             adj: BTreeMap::new(),
             changed_obs: BTreeSet::new(),
             cache: QueryCache::default(),
+            metric: BTreeMap::new(),
+            predicted: BTreeMap::new(),
+            table_scale: crate::compose::DEFAULT_BOX[1],
         })
     }
 
@@ -582,6 +833,8 @@ impl QualMap {
                 Some(d) => {
                     self.observed.insert(t, d);
                     self.composed.remove(&t);
+                    self.predicted.remove(&t);
+                    self.metric.remove(&t);
                     self.changed_obs.insert(t);
                     changed.push(t);
                 }
@@ -647,6 +900,195 @@ impl QualMap {
     /// evidence (the rest of the graph costs one pass over its factors). Otherwise, and on
     /// the first call, the whole graph. `O(propagation of the changed part)`.
     pub fn propagate(&mut self, method: &PropMethod) -> Result<(), QmapError> {
+        if !self.params.table_scale_from_spread {
+            self.choose_table(None)?;
+        }
+        self.predicted.clear();
+        self.compose_pass(method)
+    }
+
+    /// The propagation of the exploration loop: [`QualMapParams::propagation`] (greedy,
+    /// incremental; or loopy BP over the whole graph), then the prediction of
+    /// [`QualMapParams::prediction`] from `belief` ([`QualMap::propagate_with_metric`]).
+    pub fn propagate_in_loop(&mut self, belief: &dyn MetricBelief) -> Result<(), QmapError> {
+        let method = match self.params.propagation {
+            Propagation::Greedy => PropMethod::Greedy,
+            Propagation::LoopyBp => PropMethod::LoopyBp(crate::propagate::BpParams::default()),
+        };
+        self.propagate_with_metric(&method, Some(belief))
+    }
+
+    /// [`QualMap::propagate`] followed by the prediction of the kept unobserved triplets
+    /// from composition and the metric belief, as [`QualMapParams::prediction`] says
+    /// (with `Prediction::Metric` composition is skipped; without `belief` this is
+    /// [`QualMap::propagate`]).
+    ///
+    /// **Metric classification.** For each kept triplet not observed whose three landmarks
+    /// the filter holds, the filter's 6-D Gaussian of their positions, its covariance
+    /// multiplied by `metric_inflation` and (with `metric_temper`) by the filter's
+    /// consistency when above 1, is sampled `metric_samples` times and the draws
+    /// classified ([`classify_gaussian`]). A classification is kept until the Gaussian
+    /// moves (a mean by more than 0.1 σ, a σ or the factor by more than 5 %), so a
+    /// propagation costs `O(kept triplets)` look-ups plus `O(samples)` per triplet whose
+    /// landmarks moved (in parallel, each triplet with its own seed).
+    ///
+    /// **Fusion.** The composed marginal stays what composition alone gives (and is what
+    /// [`QualMap::composed`] returns and the incremental pass pins), so the metric
+    /// evidence enters each triplet once, never through the graph's loops; the prediction
+    /// is `p ∝ c^w · m` (`w` = `compose_weight`).
+    pub fn propagate_with_metric(
+        &mut self,
+        method: &PropMethod,
+        belief: Option<&dyn MetricBelief>,
+    ) -> Result<(), QmapError> {
+        let Some(belief) = belief else {
+            return self.propagate(method);
+        };
+        self.choose_table(Some(belief))?;
+        if self.params.prediction == Prediction::Metric {
+            if let Ok(mut c) = self.cache.0.lock() {
+                c.clear();
+            }
+            self.composed.clear();
+            self.changed_obs.clear();
+        } else {
+            self.compose_pass(method)?;
+        }
+        self.predict(belief);
+        Ok(())
+    }
+
+    /// Set the graph's composition table: `table_scale`, or with
+    /// `table_scale_from_spread` and a belief the scene's (see
+    /// [`QualMapParams::table_scale_from_spread`]). A change clears the composed
+    /// marginals, so the next pass covers the whole graph. `O(kept triplets)` with the
+    /// spread, else `O(1)` (plus the table's generation on its first use).
+    fn choose_table(&mut self, belief: Option<&dyn MetricBelief>) -> Result<(), QmapError> {
+        let mut s = self.params.table_scale;
+        if let (true, Some(b)) = (self.params.table_scale_from_spread, belief) {
+            let mut r: Vec<f64> = Vec::new();
+            for t in self.graph.node_ids() {
+                let (Some(a), Some(bb), Some(c)) = (
+                    b.landmark_position(t[0]),
+                    b.landmark_position(t[1]),
+                    b.landmark_position(t[2]),
+                ) else {
+                    continue;
+                };
+                let ab = (a[0] - bb[0]).hypot(a[1] - bb[1]);
+                if ab > 1e-9 {
+                    let far = (a[0] - c[0])
+                        .hypot(a[1] - c[1])
+                        .max((bb[0] - c[0]).hypot(bb[1] - c[1]));
+                    r.push(far / ab);
+                }
+            }
+            if !r.is_empty() {
+                r.sort_by(f64::total_cmp);
+                let q = r[(3 * r.len()) / 4].max(1e-9);
+                s = [2.0f64, 4.0, 8.0, 16.0]
+                    .into_iter()
+                    .min_by(|x, y| (x.ln() - q.ln()).abs().total_cmp(&(y.ln() - q.ln()).abs()))
+                    .unwrap_or(2.0);
+            }
+        }
+        if s != self.table_scale {
+            self.graph.set_table(Some(crate::compose::scaled_table(s)?));
+            self.table_scale = s;
+            self.composed.clear();
+        }
+        Ok(())
+    }
+
+    /// Refresh the metric classifications and the predictions (see
+    /// [`QualMap::propagate_with_metric`]). `O(kept triplets + samples · moved)`.
+    fn predict(&mut self, belief: &dyn MetricBelief) {
+        self.predicted.clear();
+        if self.params.prediction == Prediction::Composition {
+            self.metric.clear();
+            return;
+        }
+        let p = self.params;
+        let inflation = p.metric_inflation
+            * if p.metric_temper {
+                let c = belief.consistency();
+                if c.is_finite() { c.max(1.0) } else { 1.0 }
+            } else {
+                1.0
+            };
+        let targets: Vec<TripletId> = self
+            .graph
+            .node_ids()
+            .into_iter()
+            .filter(|id| !self.observed.contains_key(id))
+            .collect();
+        let keep: BTreeSet<TripletId> = targets.iter().copied().collect();
+        self.metric.retain(|id, _| keep.contains(id));
+        let mut jobs: Vec<MetricJob> = Vec::new();
+        for &t in &targets {
+            let Some((mean, cov)) = belief.landmarks_gaussian(t) else {
+                self.metric.remove(&t);
+                continue;
+            };
+            let sd: [f64; 6] = std::array::from_fn(|i| cov[i][i].max(0.0).sqrt());
+            if self
+                .metric
+                .get(&t)
+                .is_some_and(|e| e.fresh(&mean, &sd, inflation))
+            {
+                continue;
+            }
+            let seed = self.seed.wrapping_mul(0xD1B5_4A32_D192_ED03)
+                ^ ((t[0] as u64) << 42 | (t[1] as u64) << 21 | t[2] as u64);
+            jobs.push((t, mean, cov, sd, seed));
+        }
+        let done: Vec<MetricDone> = jobs
+            .into_par_iter()
+            .map(|(t, mean, cov, sd, seed)| {
+                let scaled: [[f64; 6]; 6] =
+                    std::array::from_fn(|r| std::array::from_fn(|c| cov[r][c] * inflation));
+                let d =
+                    classify_gaussian(&mean, &scaled, p.metric_samples, p.metric_pseudocount, seed);
+                (t, mean, sd, d)
+            })
+            .collect();
+        for (t, mean, sd, d) in done {
+            match d {
+                Some(dist) => {
+                    self.metric.insert(
+                        t,
+                        MetricEntry {
+                            mean,
+                            sd,
+                            inflation,
+                            dist,
+                        },
+                    );
+                }
+                None => {
+                    self.metric.remove(&t);
+                }
+            }
+        }
+        for t in targets {
+            let m = self.metric.get(&t).map(|e| &e.dist);
+            let c = self.composed.get(&t);
+            let answer = match (p.prediction, c, m) {
+                (Prediction::Metric, _, Some(m)) => Some((m.clone(), Source::Metric)),
+                (Prediction::Fused, Some(c), Some(m)) => {
+                    Some((fuse(c, m, p.compose_weight), Source::Fused))
+                }
+                (Prediction::Fused, None, Some(m)) => Some((m.clone(), Source::Metric)),
+                _ => None,
+            };
+            if let Some(a) = answer {
+                self.predicted.insert(t, a);
+            }
+        }
+    }
+
+    /// One composition pass (the body of [`QualMap::propagate`]).
+    fn compose_pass(&mut self, method: &PropMethod) -> Result<(), QmapError> {
         if let Ok(mut c) = self.cache.0.lock() {
             c.clear();
         }
@@ -825,10 +1267,14 @@ impl QualMap {
         self.adj.values().map(BTreeSet::len).sum::<usize>() / 2
     }
 
-    /// The estimate of a triplet (observed first, else composed).
+    /// The estimate of a triplet: observed first, else predicted (metric or fused, see
+    /// [`QualMap::propagate_with_metric`]), else composed.
     pub fn get(&self, id: TripletId) -> Option<(&Dist, Source)> {
         if let Some(d) = self.observed.get(&id) {
             return Some((d, Source::Observed));
+        }
+        if let Some((d, s)) = self.predicted.get(&id) {
+            return Some((d, *s));
         }
         self.composed.get(&id).map(|d| (d, Source::Composed))
     }
@@ -848,9 +1294,50 @@ impl QualMap {
         &self.observed
     }
 
-    /// Composed triplets and their distributions.
+    /// Composed triplets and their distributions: composition alone, whatever
+    /// [`QualMapParams::prediction`] says (see [`QualMap::predicted`] for the map's answer).
     pub fn composed(&self) -> &BTreeMap<TripletId, Dist> {
         &self.composed
+    }
+
+    /// The metric classification of the kept unobserved triplets as of the last
+    /// [`QualMap::propagate_with_metric`] (empty with `Prediction::Composition`).
+    pub fn metric(&self) -> BTreeMap<TripletId, &Dist> {
+        self.metric.iter().map(|(id, e)| (*id, &e.dist)).collect()
+    }
+
+    /// The map's prediction (metric or fused) of the kept unobserved triplets as of the
+    /// last [`QualMap::propagate_with_metric`]; where it has none, [`QualMap::get`] falls
+    /// back to the composed marginal.
+    pub fn predicted(&self) -> &BTreeMap<TripletId, (Dist, Source)> {
+        &self.predicted
+    }
+
+    /// The estimates this map would report with `prediction` in place of its own
+    /// (composition with the greedy pass over the whole graph for
+    /// `Prediction::Composition`, the seed's map; the metric classification of every kept
+    /// unobserved triplet for `Prediction::Metric`; the shipped table for the former), on
+    /// the same views: the anchors a
+    /// benchmark sets beside the configured map. Works on a copy. `O(propagation)`.
+    pub fn estimates_with(
+        &self,
+        prediction: Prediction,
+        belief: &dyn MetricBelief,
+    ) -> Result<Vec<Estimate>, QmapError> {
+        let mut m = self.clone();
+        m.params.prediction = prediction;
+        if prediction == Prediction::Composition {
+            m.params.table_scale = crate::compose::DEFAULT_BOX[1];
+            m.params.table_scale_from_spread = false;
+        }
+        m.params.incremental = false;
+        m.composed.clear();
+        m.predicted.clear();
+        if prediction == Prediction::Composition {
+            m.params.propagation = Propagation::Greedy;
+        }
+        m.propagate_in_loop(belief)?;
+        Ok(m.estimates())
     }
 
     /// The triplet graph (canonical nodes of the landmarks seen, observed estimates set
@@ -884,11 +1371,21 @@ impl QualMap {
                 p: d.probs().to_vec(),
                 source: Source::Observed,
             })
-            .chain(self.composed.iter().map(|(id, d)| Estimate {
+            .chain(self.predicted.iter().map(|(id, (d, s))| Estimate {
                 id: *id,
                 p: d.probs().to_vec(),
-                source: Source::Composed,
+                source: *s,
             }))
+            .chain(
+                self.composed
+                    .iter()
+                    .filter(|(id, _)| !self.predicted.contains_key(*id))
+                    .map(|(id, d)| Estimate {
+                        id: *id,
+                        p: d.probs().to_vec(),
+                        source: Source::Composed,
+                    }),
+            )
             .collect();
         out.sort_by_key(|e| e.id);
         out
@@ -1161,5 +1658,152 @@ mod tests {
             let e = p.validate().unwrap_err().to_string();
             assert!(e.contains("qualmap."), "{e}");
         }
+    }
+
+    /// Reliability of [`classify_gaussian`] on simulated data: true positions of A, B, C,
+    /// a Gaussian measurement of them with a random covariance, the classification of the
+    /// posterior (the measurement's Gaussian, flat prior) scored against the true state.
+    /// Returns the ECE over `draws` (10 bins of the top probability).
+    fn simulated_ece(draws: usize, shrink: f64) -> f64 {
+        use nalgebra::{Matrix6, Vector6};
+        use rand::rngs::ChaCha8Rng;
+        use rand::{RngExt, SeedableRng};
+        use rand_distr::StandardNormal;
+        let mut rng = ChaCha8Rng::seed_from_u64(77);
+        let mut rel = crate::metrics::Reliability::new();
+        let mut n = 0;
+        while n < draws {
+            let x: [f64; 6] = std::array::from_fn(|_| rng.random_range(0.0..4.0));
+            let Ok(truth) = crate::edc::classify([x[0], x[1]], [x[2], x[3]], [x[4], x[5]]) else {
+                continue;
+            };
+            // A random covariance: σ from 2 cm to 0.6 m, random correlations.
+            let sigma = 0.02 * 30f64.powf(rng.random_range(0.0..1.0));
+            let g = Matrix6::from_fn(|_, _| rng.sample::<f64, _>(StandardNormal));
+            let cov = (g * g.transpose() / 6.0 + Matrix6::identity() * 0.2) * sigma * sigma;
+            let l = cov.cholesky().unwrap().l();
+            let z = Vector6::from_fn(|_, _| rng.sample::<f64, _>(StandardNormal));
+            let y = Vector6::from_column_slice(&x) + l * z;
+            let mean: [f64; 6] = std::array::from_fn(|i| y[i]);
+            let c: [[f64; 6]; 6] =
+                std::array::from_fn(|r| std::array::from_fn(|k| cov[(r, k)] * shrink));
+            let d = classify_gaussian(&mean, &c, 400, 0.05, n as u64).unwrap();
+            rel.add(&d, truth);
+            n += 1;
+        }
+        rel.ece()
+    }
+
+    #[test]
+    #[cfg_attr(debug_assertions, ignore = "slow in debug: run with --release")]
+    fn the_metric_classifier_is_calibrated_on_simulated_gaussian_data() {
+        let ece = simulated_ece(4000, 1.0);
+        assert!(ece < 0.03, "ECE {ece}");
+        // The check can fail: a filter four times too confident is caught.
+        let over = simulated_ece(4000, 0.25);
+        assert!(over > 0.03, "over-confident ECE {over}");
+    }
+
+    #[test]
+    fn the_metric_classifier_is_deterministic_and_answers_a_clear_triplet() {
+        let mean = [0.0, 0.0, 0.0, 2.0, -1.2, 2.9];
+        let mut cov = [[0.0; 6]; 6];
+        for (i, row) in cov.iter_mut().enumerate() {
+            row[i] = 1e-4;
+        }
+        let truth = crate::edc::classify([0.0, 0.0], [0.0, 2.0], [-1.2, 2.9]).unwrap();
+        let d = classify_gaussian(&mean, &cov, 200, 0.05, 3).unwrap();
+        assert!(d.p(truth) > 0.95, "{:?}", d.probs());
+        assert_eq!(classify_gaussian(&mean, &cov, 200, 0.05, 3).unwrap(), d);
+        // A singular covariance gets a jitter; a non-finite input no answer.
+        assert!(classify_gaussian(&mean, &[[0.0; 6]; 6], 50, 0.05, 1).is_some());
+        cov[2][2] = f64::NAN;
+        assert!(classify_gaussian(&mean, &cov, 50, 0.05, 1).is_none());
+    }
+
+    /// A metric belief that knows the true positions to `sigma`.
+    struct Known(Vec<(u32, [f64; 2])>, f64);
+    impl MetricBelief for Known {
+        fn landmarks_gaussian(&self, ids: [u32; 3]) -> Option<([f64; 6], [[f64; 6]; 6])> {
+            let mut mean = [0.0; 6];
+            for (k, id) in ids.iter().enumerate() {
+                let p = self.0.iter().find(|(i, _)| i == id)?.1;
+                mean[2 * k] = p[0];
+                mean[2 * k + 1] = p[1];
+            }
+            let mut cov = [[0.0; 6]; 6];
+            for (i, row) in cov.iter_mut().enumerate() {
+                row[i] = self.1 * self.1;
+            }
+            Some((mean, cov))
+        }
+    }
+
+    #[test]
+    fn the_metric_belief_predicts_the_kept_triplets_and_composition_stays_apart() {
+        let lms: Vec<(u32, [f64; 2])> = (1..=9)
+            .map(|i| (i, [1.5 * i as f64, if i % 2 == 0 { 1.0 } else { -1.2 }]))
+            .collect();
+        let belief = Known(lms.clone(), 0.01);
+        let mut m = corridor_map(QualMapParams::default(), 9, 4.0);
+        m.propagate_with_metric(&PropMethod::Greedy, Some(&belief))
+            .unwrap();
+        assert!(!m.predicted().is_empty());
+        assert!(!m.metric().is_empty());
+        for (id, (d, src)) in m.predicted() {
+            assert!(!m.observed().contains_key(id));
+            let p = |l: u32| lms[(l - 1) as usize].1;
+            assert_eq!(m.get(*id).unwrap().1, *src);
+            if id.iter().all(|&l| l % 2 == id[0] % 2) {
+                // Three on one line: C sits on the boundary of AB's line, the mass is
+                // split among the states that meet there.
+                continue;
+            }
+            let truth = crate::edc::classify(p(id[0]), p(id[1]), p(id[2])).unwrap();
+            assert!(d.p(truth) > 0.5, "{id:?} {src:?} {:?}", d.probs());
+        }
+        // The estimates list every triplet once; the anchors come from copies.
+        let est = m.estimates();
+        let ids: BTreeSet<TripletId> = est.iter().map(|e| e.id).collect();
+        assert_eq!(ids.len(), est.len());
+        let metric_only = m.estimates_with(Prediction::Metric, &belief).unwrap();
+        assert!(
+            metric_only
+                .iter()
+                .all(|e| matches!(e.source, Source::Observed | Source::Metric))
+        );
+        let seed = m.estimates_with(Prediction::Composition, &belief).unwrap();
+        assert!(
+            seed.iter()
+                .all(|e| matches!(e.source, Source::Observed | Source::Composed))
+        );
+        assert_eq!(m.estimates(), est);
+        // A second propagation with the same belief reuses every classification.
+        let before = m
+            .metric()
+            .into_iter()
+            .map(|(k, d)| (k, d.clone()))
+            .collect::<Vec<_>>();
+        m.propagate_with_metric(&PropMethod::Greedy, Some(&belief))
+            .unwrap();
+        let after = m
+            .metric()
+            .into_iter()
+            .map(|(k, d)| (k, d.clone()))
+            .collect::<Vec<_>>();
+        assert_eq!(before, after);
+        // Without a belief the map is the seed's.
+        m.propagate(&PropMethod::Greedy).unwrap();
+        assert!(m.predicted().is_empty());
+        let bad = QualMapParams {
+            metric_inflation: 0.5,
+            ..QualMapParams::default()
+        };
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("qualmap.metric_inflation")
+        );
     }
 }

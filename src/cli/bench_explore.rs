@@ -88,6 +88,16 @@ struct Group {
     observed_scores: eval::record::SourceScore,
     /// Proper scores of the composed estimates, pooled over the runs.
     composed_scores: eval::record::SourceScore,
+    /// Proper scores of the metric-only estimates, pooled over the runs.
+    metric_scores: eval::record::SourceScore,
+    /// Proper scores of the fused estimates, pooled over the runs.
+    fused_scores: eval::record::SourceScore,
+    /// Proper scores of every predicted estimate, pooled over the runs.
+    predicted_scores: eval::record::SourceScore,
+    /// Anchor "metric only", pooled over the runs.
+    anchor_metric_only: eval::record::SourceScore,
+    /// Anchor "composition only", pooled over the runs.
+    anchor_composition_only: eval::record::SourceScore,
 }
 
 #[derive(Serialize)]
@@ -289,6 +299,15 @@ pub fn run(args: Args) -> CliResult {
                 .unwrap_or(0.0),
                 observed_scores: eval::record::SourceScore::pool(g.iter().map(|r| &r.observed)),
                 composed_scores: eval::record::SourceScore::pool(g.iter().map(|r| &r.composed)),
+                metric_scores: eval::record::SourceScore::pool(g.iter().map(|r| &r.metric)),
+                fused_scores: eval::record::SourceScore::pool(g.iter().map(|r| &r.fused)),
+                predicted_scores: eval::record::SourceScore::pool(g.iter().map(|r| &r.predicted)),
+                anchor_metric_only: eval::record::SourceScore::pool(
+                    g.iter().map(|r| &r.anchor_metric_only),
+                ),
+                anchor_composition_only: eval::record::SourceScore::pool(
+                    g.iter().map(|r| &r.anchor_composition_only),
+                ),
             });
         }
     }
@@ -350,21 +369,33 @@ pub fn run(args: Args) -> CliResult {
             g.planning_median_ms
         ));
     }
-    table.push_str("\nProper scores per source (pooled over the runs; Brier: uniform = 0.95; ECE over 10 bins of the top probability):\n\n| policy | world | observed | obs. acc. | obs. Brier | obs. ECE | composed | comp. acc. | comp. Brier | comp. ECE |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    table.push_str(&format!("\nProper scores per source (pooled over the runs; Brier: uniform = 0.95; ECE over 10 bins of the top probability; sensor {}): triplets / accuracy / Brier / ECE\n\n| policy | world | observed | composed | metric | fused |\n|---|---|---|---|---|---|\n", args.sensor));
+    let cell = |s: &eval::record::SourceScore| {
+        format!(
+            "{} / {:.3} / {:.3} / {:.3}",
+            s.triplets, s.accuracy, s.brier, s.ece
+        )
+    };
     for g in &groups {
-        let (o, c) = (&g.observed_scores, &g.composed_scores);
         table.push_str(&format!(
-            "| {} | {} | {} | {:.3} | {:.3} | {:.3} | {} | {:.3} | {:.3} | {:.3} |\n",
+            "| {} | {} | {} | {} | {} | {} |\n",
             g.policy,
             g.world,
-            o.triplets,
-            o.accuracy,
-            o.brier,
-            o.ece,
-            c.triplets,
-            c.accuracy,
-            c.brier,
-            c.ece
+            cell(&g.observed_scores),
+            cell(&g.composed_scores),
+            cell(&g.metric_scores),
+            cell(&g.fused_scores)
+        ));
+    }
+    table.push_str("\nPredicted (not observed) triplets of the same maps: the configured map beside the anchors (triplets / accuracy / Brier / ECE):\n\n| policy | world | configured | metric only | composition only |\n|---|---|---|---|---|\n");
+    for g in &groups {
+        table.push_str(&format!(
+            "| {} | {} | {} | {} | {} |\n",
+            g.policy,
+            g.world,
+            cell(&g.predicted_scores),
+            cell(&g.anchor_metric_only),
+            cell(&g.anchor_composition_only)
         ));
     }
     if !ratios.is_empty() {
@@ -398,7 +429,7 @@ pub fn run(args: Args) -> CliResult {
     let reliability: Vec<(String, eval::record::SourceScore, eval::record::SourceScore)> = groups
         .iter()
         .filter(|g| g.world == "all")
-        .map(|g| (g.policy.clone(), g.observed_scores, g.composed_scores))
+        .map(|g| (g.policy.clone(), g.observed_scores, g.predicted_scores))
         .collect();
     let reliability_svg =
         eval::plot::reliability_svg(&reliability).map_err(|e| CliError::Internal(e.into()))?;

@@ -73,7 +73,6 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::time::Instant;
 
 use nalgebra::Matrix3;
-use qmap::graph::Method as PropMethod;
 use qmap::qualmap::{QualMap, QualMapParams};
 use rand::SeedableRng;
 use rand::rngs::ChaCha8Rng;
@@ -937,7 +936,7 @@ impl Explorer {
     /// # Errors
     /// A [`PlannerError::Qmap`] from the propagation.
     pub fn propagate(&mut self) -> Result<(), PlannerError> {
-        self.qualmap.propagate(&PropMethod::Greedy)?;
+        self.qualmap.propagate_in_loop(&self.belief)?;
         Ok(())
     }
     /// The coverage grid.
@@ -1532,7 +1531,7 @@ impl Explorer {
         }
         self.decision_odometer = self.odometer;
         let t0 = Instant::now();
-        self.qualmap.propagate(&PropMethod::Greedy)?;
+        self.qualmap.propagate_in_loop(&self.belief)?;
         let known = self.known_obstacles()?;
         let plan_radius = self.plan_radius();
         let r = self.setup.robot.radius;
