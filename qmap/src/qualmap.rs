@@ -253,6 +253,11 @@ pub struct QualMapParams {
     /// A fixed factor (≥ 1) on the landmark covariance before sampling, on top of the
     /// tempering.
     pub metric_inflation: f64,
+    /// At most this many metric classifications are recomputed per
+    /// [`QualMap::propagate_in_loop`] (the stalest first: new triplets, then those whose
+    /// Gaussian moved most); the others keep their slightly stale answer until a later
+    /// pass. 0: no bound. [`QualMap::propagate_with_metric`] always refreshes all.
+    pub metric_refresh: usize,
     /// Half-size `s` (in baselines) of the box the composition table assumes C and D
     /// uniform in: `[−s, s] × [−s, s + 1]` (2 = the shipped table; another value is
     /// generated on first use by `crate::compose::scaled_table`, in `[1, 64]`).
@@ -301,6 +306,7 @@ impl Default for QualMapParams {
             metric_pseudocount: 0.05,
             metric_temper: true,
             metric_inflation: 1.0,
+            metric_refresh: 256,
             compose_weight: 0.0,
             table_scale: 2.0,
             table_scale_from_spread: false,
@@ -552,15 +558,18 @@ struct MetricEntry {
 }
 
 impl MetricEntry {
-    /// Whether a Gaussian with `mean`, `sd` and `inflation` classifies as this one did,
-    /// up to the Monte Carlo error: every mean within 0.1 σ, every σ and the inflation
-    /// within 5 %. `O(1)`.
-    fn fresh(&self, mean: &[f64; 6], sd: &[f64; 6], inflation: f64) -> bool {
-        (inflation / self.inflation - 1.0).abs() <= 0.05
-            && (0..6).all(|i| {
-                (mean[i] - self.mean[i]).abs() <= 0.1 * sd[i]
-                    && (sd[i] / self.sd[i].max(1e-300) - 1.0).abs() <= 0.05
-            })
+    /// How far a Gaussian with `mean`, `sd` and `inflation` is from this one, in units of
+    /// the freshness tolerances (≤ 1: it classifies as this one did, up to the Monte Carlo
+    /// error, and is not recomputed): the largest of the
+    /// inflation's relative change over 5 %, each mean's shift over 0.1 σ and each σ's
+    /// relative change over 5 %. `O(1)`.
+    fn staleness(&self, mean: &[f64; 6], sd: &[f64; 6], inflation: f64) -> f64 {
+        let mut s = (inflation / self.inflation - 1.0).abs() / 0.05;
+        for i in 0..6 {
+            s = s.max((mean[i] - self.mean[i]).abs() / (0.1 * sd[i]).max(1e-300));
+            s = s.max((sd[i] / self.sd[i].max(1e-300) - 1.0).abs() / 0.05);
+        }
+        if s.is_nan() { f64::INFINITY } else { s }
     }
 }
 
@@ -915,7 +924,18 @@ impl QualMap {
             Propagation::Greedy => PropMethod::Greedy,
             Propagation::LoopyBp => PropMethod::LoopyBp(crate::propagate::BpParams::default()),
         };
-        self.propagate_with_metric(&method, Some(belief))
+        self.propagate_bounded(&method, belief, self.params.metric_refresh)
+    }
+
+    /// [`QualMap::propagate_in_loop`] without the `metric_refresh` bound: every stale
+    /// metric classification is recomputed (e.g. before reading the map back at the end
+    /// of a run).
+    pub fn propagate_complete(&mut self, belief: &dyn MetricBelief) -> Result<(), QmapError> {
+        let method = match self.params.propagation {
+            Propagation::Greedy => PropMethod::Greedy,
+            Propagation::LoopyBp => PropMethod::LoopyBp(crate::propagate::BpParams::default()),
+        };
+        self.propagate_bounded(&method, belief, 0)
     }
 
     /// [`QualMap::propagate`] followed by the prediction of the kept unobserved triplets
@@ -944,6 +964,17 @@ impl QualMap {
         let Some(belief) = belief else {
             return self.propagate(method);
         };
+        self.propagate_bounded(method, belief, 0)
+    }
+
+    /// [`QualMap::propagate_with_metric`] recomputing at most `refresh` metric
+    /// classifications (0: all that are stale).
+    fn propagate_bounded(
+        &mut self,
+        method: &PropMethod,
+        belief: &dyn MetricBelief,
+        refresh: usize,
+    ) -> Result<(), QmapError> {
         self.choose_table(Some(belief))?;
         if self.params.prediction == Prediction::Metric {
             if let Ok(mut c) = self.cache.0.lock() {
@@ -954,7 +985,7 @@ impl QualMap {
         } else {
             self.compose_pass(method)?;
         }
-        self.predict(belief);
+        self.predict(belief, refresh);
         Ok(())
     }
 
@@ -1000,9 +1031,10 @@ impl QualMap {
         Ok(())
     }
 
-    /// Refresh the metric classifications and the predictions (see
-    /// [`QualMap::propagate_with_metric`]). `O(kept triplets + samples · moved)`.
-    fn predict(&mut self, belief: &dyn MetricBelief) {
+    /// Refresh the metric classifications (at most `refresh` of them, the stalest first;
+    /// 0: every stale one) and the predictions (see [`QualMap::propagate_with_metric`]).
+    /// `O(kept triplets · log + samples · refreshed)`.
+    fn predict(&mut self, belief: &dyn MetricBelief, refresh: usize) {
         self.predicted.clear();
         if self.params.prediction == Prediction::Composition {
             self.metric.clear();
@@ -1024,24 +1056,30 @@ impl QualMap {
             .collect();
         let keep: BTreeSet<TripletId> = targets.iter().copied().collect();
         self.metric.retain(|id, _| keep.contains(id));
-        let mut jobs: Vec<MetricJob> = Vec::new();
+        let mut stale: Vec<(f64, MetricJob)> = Vec::new();
         for &t in &targets {
             let Some((mean, cov)) = belief.landmarks_gaussian(t) else {
                 self.metric.remove(&t);
                 continue;
             };
             let sd: [f64; 6] = std::array::from_fn(|i| cov[i][i].max(0.0).sqrt());
-            if self
+            let staleness = self
                 .metric
                 .get(&t)
-                .is_some_and(|e| e.fresh(&mean, &sd, inflation))
-            {
+                .map_or(f64::INFINITY, |e| e.staleness(&mean, &sd, inflation));
+            if staleness <= 1.0 {
                 continue;
             }
             let seed = self.seed.wrapping_mul(0xD1B5_4A32_D192_ED03)
                 ^ ((t[0] as u64) << 42 | (t[1] as u64) << 21 | t[2] as u64);
-            jobs.push((t, mean, cov, sd, seed));
+            stale.push((staleness, (t, mean, cov, sd, seed)));
         }
+        if refresh > 0 && stale.len() > refresh {
+            // The stalest first (new triplets are infinitely stale), ties to the lower id.
+            stale.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.0.cmp(&y.1.0)));
+            stale.truncate(refresh);
+        }
+        let jobs: Vec<MetricJob> = stale.into_iter().map(|(_, j)| j).collect();
         let done: Vec<MetricDone> = jobs
             .into_par_iter()
             .map(|(t, mean, cov, sd, seed)| {

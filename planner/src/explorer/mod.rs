@@ -297,7 +297,7 @@ impl Explorer {
     /// # Errors
     /// A [`PlannerError::Qmap`] from the propagation.
     pub fn propagate(&mut self) -> Result<(), PlannerError> {
-        self.qualmap.propagate_in_loop(&self.belief)?;
+        self.qualmap.propagate_complete(&self.belief)?;
         Ok(())
     }
     /// The coverage grid.
