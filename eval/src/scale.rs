@@ -20,7 +20,9 @@
 //!
 //! **Quality.** On a random sample (seeded, without replacement) of *all* canonical
 //! triplets of the world's landmarks: each sampled triplet is answered by
-//! [`qmap::qualmap::QualMap::query`] — the kept estimate, or a composition on demand —
+//! [`planner::explorer::Explorer::query`] — the kept estimate, else (with the default
+//! `qualmap.prediction`) the filter's classification of the three landmarks, else a
+//! composition on demand ([`qmap::qualmap::QualMap::query_with`]) —
 //! and a triplet it cannot answer (a landmark never seen, or no chain) counts as the
 //! uniform distribution. Accuracy (argmax = truth) and the Brier score
 //! `Σᵢ (pᵢ − [i = truth])²` (uniform = 0.95) over the sample; observed-triplet accuracy
@@ -265,7 +267,7 @@ pub fn run_scale(
     let (mut ok, mut brier, mut answered) = (0usize, 0.0, 0usize);
     for id in &picks {
         let truth = true_state(world, *id)?;
-        let d = match qm.query(*id)? {
+        let d = match ex.query(*id).map_err(param_error)? {
             Some((d, _)) => {
                 answered += 1;
                 d

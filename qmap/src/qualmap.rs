@@ -1041,13 +1041,7 @@ impl QualMap {
             return;
         }
         let p = self.params;
-        let inflation = p.metric_inflation
-            * if p.metric_temper {
-                let c = belief.consistency();
-                if c.is_finite() { c.max(1.0) } else { 1.0 }
-            } else {
-                1.0
-            };
+        let inflation = self.metric_factor(belief);
         let targets: Vec<TripletId> = self
             .graph
             .node_ids()
@@ -1070,8 +1064,7 @@ impl QualMap {
             if staleness <= 1.0 {
                 continue;
             }
-            let seed = self.seed.wrapping_mul(0xD1B5_4A32_D192_ED03)
-                ^ ((t[0] as u64) << 42 | (t[1] as u64) << 21 | t[2] as u64);
+            let seed = self.metric_seed(t);
             stale.push((staleness, (t, mean, cov, sd, seed)));
         }
         if refresh > 0 && stale.len() > refresh {
@@ -1188,6 +1181,66 @@ impl QualMap {
             }
         }
         Ok(())
+    }
+
+    /// The factor on a landmark covariance before the metric classification:
+    /// `metric_inflation`, times (with `metric_temper`) the filter's consistency when
+    /// above 1. `O(1)`.
+    fn metric_factor(&self, belief: &dyn MetricBelief) -> f64 {
+        self.params.metric_inflation
+            * if self.params.metric_temper {
+                let c = belief.consistency();
+                if c.is_finite() { c.max(1.0) } else { 1.0 }
+            } else {
+                1.0
+            }
+    }
+
+    /// The seed of one triplet's metric classification (the same triplet gets the same
+    /// draws in the kept graph and on demand).
+    fn metric_seed(&self, t: TripletId) -> u64 {
+        self.seed.wrapping_mul(0xD1B5_4A32_D192_ED03)
+            ^ ((t[0] as u64) << 42 | (t[1] as u64) << 21 | t[2] as u64)
+    }
+
+    /// [`QualMap::query`] with the metric belief: a triplet outside the kept graph whose
+    /// three landmarks the filter holds is classified from the filter's joint Gaussian
+    /// (as the kept ones are, [`QualMap::propagate_with_metric`]; `Source::Metric`) unless
+    /// `prediction` is `Composition`; otherwise, or without `belief`, it is composed on
+    /// demand as [`QualMap::query`] does. Not cached. `O(metric_samples)` for a metric
+    /// answer.
+    pub fn query_with(
+        &self,
+        id: TripletId,
+        belief: Option<&dyn MetricBelief>,
+    ) -> Result<Option<(Dist, Source)>, QmapError> {
+        if let (Some(b), true) = (belief, self.params.prediction != Prediction::Composition) {
+            if !(id[0] < id[1] && id[1] < id[2]) {
+                return Err(QmapError::param(
+                    format!("triplet {id:?}"),
+                    "must be canonical: three distinct ids in ascending order",
+                ));
+            }
+            if let Some((d, s)) = self.get(id) {
+                return Ok(Some((d.clone(), s)));
+            }
+            if let Some((mean, cov)) = b.landmarks_gaussian(id) {
+                let f = self.metric_factor(b);
+                let scaled: [[f64; 6]; 6] =
+                    std::array::from_fn(|r| std::array::from_fn(|c| cov[r][c] * f));
+                let p = &self.params;
+                if let Some(d) = classify_gaussian(
+                    &mean,
+                    &scaled,
+                    p.metric_samples,
+                    p.metric_pseudocount,
+                    self.metric_seed(id),
+                ) {
+                    return Ok(Some((d, Source::Metric)));
+                }
+            }
+        }
+        self.query(id)
     }
 
     /// The estimate of any canonical triplet `[a, b, c]` (`a < b < c`) of landmarks seen:

@@ -291,6 +291,18 @@ impl Explorer {
     pub fn qualmap(&self) -> &QualMap {
         &self.qualmap
     }
+    /// The map's answer for any canonical triplet of landmarks seen, with the metric
+    /// belief ([`QualMap::query_with`]): the kept estimate, else the filter's
+    /// classification, else a composition on demand. `None` when nothing answers.
+    ///
+    /// # Errors
+    /// A [`PlannerError::Qmap`] for a triplet that is not canonical.
+    pub fn query(
+        &self,
+        id: [u32; 3],
+    ) -> Result<Option<(qmap::dist::Dist, qmap::qualmap::Source)>, PlannerError> {
+        Ok(self.qualmap.query_with(id, Some(&self.belief))?)
+    }
     /// Propagate the qualitative map now (composition to unseen triplets), e.g. before
     /// reading it back at the end of a run.
     ///
