@@ -126,9 +126,9 @@ pub fn setup_for(world: &World) -> ExplorerSetup {
             max_yaw_rate: world.robot.max_yaw_rate,
         },
         sensor: SensorModel {
-            fov: s.fov_deg.to_radians(),
+            fov_deg: s.fov_deg,
             max_range: s.max_range,
-            azimuth_noise: s.azimuth_noise_deg.to_radians(),
+            azimuth_noise_deg: s.azimuth_noise_deg,
             range_noise: s.range_noise,
         },
     }

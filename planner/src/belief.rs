@@ -73,23 +73,24 @@ impl OdometryNoise {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SensorNoise {
-    /// Bearing standard deviation (rad).
-    pub bearing_sigma: f64,
+    /// Bearing (azimuth) standard deviation (degrees).
+    pub azimuth_noise_deg: f64,
     /// Range standard deviation (m).
-    pub range_sigma: f64,
+    #[serde(alias = "range_sigma")]
+    pub range_noise: f64,
     /// Maximum sensing range (m).
     pub max_range: f64,
-    /// Field of view (rad, full angle; 2π for omnidirectional).
-    pub fov: f64,
+    /// Field of view (degrees, full angle; 360 for omnidirectional).
+    pub fov_deg: f64,
 }
 
 impl Default for SensorNoise {
     fn default() -> Self {
         SensorNoise {
-            bearing_sigma: 1f64.to_radians(),
-            range_sigma: 0.02,
+            azimuth_noise_deg: 1.0,
+            range_noise: 0.02,
             max_range: 6.0,
-            fov: std::f64::consts::TAU,
+            fov_deg: 360.0,
         }
     }
 }
@@ -141,22 +142,17 @@ impl OdometryNoise {
 }
 
 impl SensorNoise {
-    /// Check every field: `bearing_sigma` in (0, π] rad, `range_sigma` in (0, 100] m,
-    /// `max_range` in (0, 10 000] m, `fov` in (0, 2π] rad. O(1).
+    /// Check every field: `azimuth_noise_deg` in (0, 180] degrees, `range_noise` in
+    /// (0, 100] m, `max_range` in (0, 10 000] m, `fov_deg` in (0, 360] degrees. O(1).
     ///
     /// # Errors
     /// [`PlannerError::InvalidParam`] / [`PlannerError::NonFinite`] naming the field.
     pub fn validate(&self) -> Result<(), PlannerError> {
         use crate::error::check_range;
-        check_range(
-            "bearing_sigma",
-            self.bearing_sigma,
-            1e-9,
-            std::f64::consts::PI,
-        )?;
-        check_range("range_sigma", self.range_sigma, 1e-9, 100.0)?;
+        check_range("azimuth_noise_deg", self.azimuth_noise_deg, 1e-9, 180.0)?;
+        check_range("range_noise", self.range_noise, 1e-9, 100.0)?;
         check_range("max_range", self.max_range, 1e-9, 1e4)?;
-        check_range("fov", self.fov, 1e-9, std::f64::consts::TAU)
+        check_range("fov_deg", self.fov_deg, 1e-9, 360.0)
     }
 }
 
@@ -299,16 +295,16 @@ impl Belief {
         check_finite(
             "belief params",
             &[
-                params.sensor.bearing_sigma,
-                params.sensor.range_sigma,
+                params.sensor.azimuth_noise_deg,
+                params.sensor.range_noise,
                 params.sensor.max_range,
-                params.sensor.fov,
+                params.sensor.fov_deg,
                 params.gate,
                 params.min_parallax,
                 params.delayed_init_inflation,
             ],
         )?;
-        if params.sensor.bearing_sigma <= 0.0 || params.sensor.range_sigma <= 0.0 {
+        if params.sensor.azimuth_noise_deg <= 0.0 || params.sensor.range_noise <= 0.0 {
             return Err(PlannerError::invalid("sensor", "noise sigmas must be > 0"));
         }
         Ok(Belief {
@@ -508,12 +504,15 @@ impl Belief {
             Some(r) => (
                 2,
                 vec![r - zp[0], wrap_angle(o.bearing - zp[1])],
-                vec![sn.range_sigma.powi(2), sn.bearing_sigma.powi(2)],
+                vec![
+                    sn.range_noise.powi(2),
+                    sn.azimuth_noise_deg.to_radians().powi(2),
+                ],
             ),
             None => (
                 1,
                 vec![wrap_angle(o.bearing - zp[1])],
-                vec![sn.bearing_sigma.powi(2)],
+                vec![sn.azimuth_noise_deg.to_radians().powi(2)],
             ),
         };
         let mut h = DMatrix::zeros(rows, n);
@@ -574,10 +573,10 @@ impl Belief {
         let gz = Matrix2::new(c, -r * s, s, r * c);
         let sn = self.params.sensor;
         let rm = Matrix2::new(
-            sn.range_sigma.powi(2) * inflation,
+            sn.range_noise.powi(2) * inflation,
             0.0,
             0.0,
-            sn.bearing_sigma.powi(2) * inflation,
+            sn.azimuth_noise_deg.to_radians().powi(2) * inflation,
         );
         let n = self.mean.len();
         let pxx = self.cov.fixed_view::<3, 3>(0, 0).into_owned();
@@ -629,7 +628,7 @@ impl Belief {
             self.pending.insert(o.id, Pending { pose, pos_var, ray });
             return Ok(false);
         }
-        let sb = self.params.sensor.bearing_sigma;
+        let sb = self.params.sensor.azimuth_noise_deg.to_radians();
         let sin_p = parallax.sin().abs().max(1e-3);
         let cos_p = parallax.cos();
         // Shift of the intersection along the current ray under each ray's bearing noise,
@@ -638,10 +637,10 @@ impl Belief {
             + p.pos_var / (sin_p * sin_p))
             .sqrt();
         let infl = self.params.delayed_init_inflation.max(1.0);
-        let saved = self.params.sensor.range_sigma;
-        self.params.sensor.range_sigma = sigma_r;
+        let saved = self.params.sensor.range_noise;
+        self.params.sensor.range_noise = sigma_r;
         let res = self.init_range_bearing(o.id, t, o.bearing, infl);
-        self.params.sensor.range_sigma = saved;
+        self.params.sensor.range_noise = saved;
         res?;
         Ok(true)
     }

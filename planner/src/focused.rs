@@ -149,7 +149,10 @@ pub fn predict_path_covariance(
     check_finite("p0", p0.as_slice())?;
     let mut p = p0.clone();
     let mut out = Vec::with_capacity(path.len());
-    let rdiag = [sensor.range_sigma.powi(2), sensor.bearing_sigma.powi(2)];
+    let rdiag = [
+        sensor.range_noise.powi(2),
+        sensor.azimuth_noise_deg.to_radians().powi(2),
+    ];
     for (k, pose) in path.iter().enumerate() {
         check_finite("path pose", &[pose.x, pose.y, pose.theta])?;
         if k > 0 {
@@ -205,7 +208,7 @@ pub fn visible(pose: &Pose2, l: [f64; 2], sensor: &SensorNoise) -> bool {
         return false;
     }
     let b = wrap_angle(dy.atan2(dx) - pose.theta);
-    b.abs() <= sensor.fov / 2.0 + 1e-12
+    b.abs() <= sensor.fov_deg.to_radians() / 2.0 + 1e-12
 }
 
 /// Collision probability at every path pose and its maximum.

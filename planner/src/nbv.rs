@@ -270,10 +270,10 @@ pub fn path_collision_risk(
             };
             let lc = lm_cov.get(id).copied().unwrap_or_else(Matrix2::zeros);
             let r = Matrix2::new(
-                sensor.range_sigma.powi(2),
+                sensor.range_noise.powi(2),
                 0.0,
                 0.0,
-                sensor.bearing_sigma.powi(2),
+                sensor.azimuth_noise_deg.to_radians().powi(2),
             ) + hl * lc * hl.transpose();
             let s = hp * p * hp.transpose() + r;
             if let Some(si) = s.try_inverse() {
@@ -430,7 +430,7 @@ pub fn decide(
                 &landmarks,
                 ctx.obstacles,
                 sensor.max_range,
-                sensor.fov,
+                sensor.fov_deg.to_radians(),
                 params.landmark_clearance,
             )
         })

@@ -61,9 +61,10 @@ fn run_nees(runs: usize, steps: usize, with_range: bool) -> (f64, Vec<f64>, f64)
                 obs.push(Observation {
                     id: id as u32,
                     bearing: wrap_angle(
-                        dy.atan2(dx) - truth.theta + params.sensor.bearing_sigma * nb,
+                        dy.atan2(dx) - truth.theta
+                            + params.sensor.azimuth_noise_deg.to_radians() * nb,
                     ),
-                    range: with_range.then_some(r + params.sensor.range_sigma * nr),
+                    range: with_range.then_some(r + params.sensor.range_noise * nr),
                 });
             }
             b.update(&obs).unwrap();

@@ -184,8 +184,8 @@ fn stage_b_ranks_candidates_like_a_direct_estimator_computation() {
     let terms = ctx.rescore(&req);
     assert_eq!(terms, ctx.rescore(&req), "deterministic");
     let noise = Noise {
-        azimuth: gp.azimuth_sigma,
-        heading: gp.heading_sigma,
+        azimuth: gp.azimuth_noise_deg.to_radians(),
+        heading: gp.heading_noise_deg.to_radians(),
     };
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let mut got = Vec::new();

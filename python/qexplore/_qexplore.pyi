@@ -235,8 +235,8 @@ class Sim:
 class Explorer:
     """The per-cycle exploration core for a host loop. ``params``: the core's parameters
     (e.g. ``{"suggest_only": True}``); ``robot``: ``{"radius", "max_speed",
-    "max_yaw_rate"}``; ``sensor``: ``{"fov", "max_range", "azimuth_noise",
-    "range_noise"}`` (radians, metres)."""
+    "max_yaw_rate"}``; ``sensor``: ``{"fov_deg", "max_range", "azimuth_noise_deg",
+    "range_noise"}`` (degrees, metres: a world's sensor names)."""
 
     def __new__(
         cls,

@@ -206,8 +206,9 @@ fn plan_dict<'py>(py: Python<'py>, p: &Plan) -> PyResult<Bound<'py, PyDict>> {
 /// theta)``. ``params``: the core's parameters as a dict (the top level of an
 /// ``explore`` params file, e.g. ``{"suggest_only": True, "max_steps": 30}``; see
 /// :func:`default_params`). ``policy``: ``"nbv"``, ``"frontier"`` or ``"random"``.
-/// ``robot``: ``{"radius", "max_speed", "max_yaw_rate"}``; ``sensor``: ``{"fov",
-/// "max_range", "azimuth_noise", "range_noise"}`` (radians and metres).
+/// ``robot``: ``{"radius", "max_speed", "max_yaw_rate"}``; ``sensor``: ``{"fov_deg",
+/// "max_range", "azimuth_noise_deg", "range_noise"}`` (degrees and metres; the same
+/// names and units as a world's sensor, so ``sensor=world.sensor`` works).
 ///
 /// Suggest-only mode (``params={"suggest_only": True}``): the core plans but does not
 /// drive — the velocity is always zero, the host's own stack drives to the goal, and

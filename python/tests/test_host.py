@@ -110,7 +110,7 @@ def test_suggest_only_host_pose_and_requests():
     x, y, th = w.start
     core = q.Explorer(w.bounds, w.start, params={"suggest_only": True}, policy="frontier",
                       seed=0, robot=w.robot,
-                      sensor={"fov": 2 * math.pi, "max_range": w.sensor["max_range"]})
+                      sensor={"fov_deg": 360.0, "max_range": w.sensor["max_range"]})
     assert core.suggest_only
     cov = np.diag([1e-4, 1e-4, 1e-5])
     out = core.step(pose=sim.pose, covariance=cov, observations=sim.observe_landmarks(),

@@ -134,8 +134,9 @@ pub struct QualMapParams {
     /// chosen view of a triplet has all three (a depth camera).
     pub ranges: bool,
     /// Range noise assumed by the estimator (m).
-    pub range_noise_m: f64,
-    /// In an exploration run: replace `azimuth_noise_deg` and `range_noise_m` by the
+    #[serde(alias = "range_noise_m")]
+    pub range_noise: f64,
+    /// In an exploration run: replace `azimuth_noise_deg` and `range_noise` by the
     /// world's sensor noise (the robot knows its sensor, as its filter does).
     pub noise_from_sensor: bool,
     /// Whether to compose unseen triplets.
@@ -179,7 +180,7 @@ impl Default for QualMapParams {
             pose_floor_m: 0.02,
             pose_floor_deg: 0.5,
             ranges: true,
-            range_noise_m: 0.02,
+            range_noise: 0.02,
             noise_from_sensor: true,
             compose: true,
             fast_sigma_scale: 1.0,
@@ -232,9 +233,9 @@ impl QualMapParams {
                 return Err(QmapError::param(f, "must be non-negative and finite"));
             }
         }
-        if !(self.range_noise_m.is_finite() && self.range_noise_m > 0.0) {
+        if !(self.range_noise.is_finite() && self.range_noise > 0.0) {
             return Err(QmapError::param(
-                "qualmap.range_noise_m",
+                "qualmap.range_noise",
                 "must be a finite number > 0",
             ));
         }
@@ -551,7 +552,7 @@ impl QualMap {
                         &poses,
                         rg,
                         noise,
-                        params.range_noise_m,
+                        params.range_noise,
                         &params.refine_params,
                         seed,
                     );
@@ -1038,7 +1039,7 @@ mod tests {
                 .is_err()
         );
         let bad = QualMapParams {
-            range_noise_m: 0.0,
+            range_noise: 0.0,
             ..QualMapParams::default()
         };
         assert!(QualMap::new(bad, 0).is_err());

@@ -106,7 +106,8 @@ pub struct MrclamParams {
     /// (see the module docs).
     pub heading_noise_deg: f64,
     /// Range noise `posed` assumes with ranges (m).
-    pub range_noise_m: f64,
+    #[serde(alias = "range_noise_m")]
+    pub range_noise: f64,
     /// Views a triplet needs (at least 3).
     pub min_views: usize,
     /// Views one estimate uses at most; `None`: 4 for the chain methods (more views make
@@ -147,7 +148,7 @@ impl Default for MrclamParams {
             poses: PoseSource::Odometry,
             azimuth_noise_deg: 1.5,
             heading_noise_deg: 2.0,
-            range_noise_m: 0.05,
+            range_noise: 0.05,
             min_views: 3,
             max_views: None,
             min_baseline_m: None,
@@ -202,9 +203,9 @@ impl MrclamParams {
                 ));
             }
         }
-        if !(self.range_noise_m.is_finite() && self.range_noise_m > 0.0) {
+        if !(self.range_noise.is_finite() && self.range_noise > 0.0) {
             return Err(EvalError::param(
-                "mrclam.range_noise_m",
+                "mrclam.range_noise",
                 "must be a finite number > 0",
             ));
         }
@@ -567,7 +568,7 @@ fn estimate_triplet(
                 &priors,
                 ranges.as_deref(),
                 noise,
-                p.range_noise_m,
+                p.range_noise,
                 &p.refine,
                 seed,
             )

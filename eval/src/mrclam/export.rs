@@ -15,11 +15,13 @@ pub struct ExportParams {
     /// Camera field of view (degrees, centred on the heading).
     pub fov_deg: f64,
     /// Camera range (m).
-    pub max_range_m: f64,
+    #[serde(alias = "max_range_m")]
+    pub max_range: f64,
     /// Bearing noise (degrees).
     pub azimuth_noise_deg: f64,
     /// Range noise (m).
-    pub range_noise_m: f64,
+    #[serde(alias = "range_noise_m")]
+    pub range_noise: f64,
     /// Mean interval between camera frames (s); each interval is drawn in ±25% of it.
     pub camera_period_s: f64,
     /// Ground-truth rate (Hz).
@@ -43,9 +45,9 @@ impl Default for ExportParams {
             duration_s: 600.0,
             speed: 0.2,
             fov_deg: 70.0,
-            max_range_m: 6.0,
+            max_range: 6.0,
             azimuth_noise_deg: 1.5,
-            range_noise_m: 0.05,
+            range_noise: 0.05,
             camera_period_s: 0.2,
             groundtruth_hz: 100.0,
             groundtruth_offset_s: 0.0037,
@@ -75,7 +77,7 @@ impl ExportParams {
             ("duration_s", self.duration_s),
             ("speed", self.speed),
             ("fov_deg", self.fov_deg),
-            ("max_range_m", self.max_range_m),
+            ("max_range", self.max_range),
             ("camera_period_s", self.camera_period_s),
             ("groundtruth_hz", self.groundtruth_hz),
             ("start_time", self.start_time),
@@ -104,7 +106,7 @@ impl ExportParams {
         }
         for (f, v) in [
             ("azimuth_noise_deg", self.azimuth_noise_deg),
-            ("range_noise_m", self.range_noise_m),
+            ("range_noise", self.range_noise),
             ("groundtruth_offset_s", self.groundtruth_offset_s.abs()),
         ] {
             if !(v.is_finite() && v >= 0.0) {
@@ -216,9 +218,9 @@ pub fn export_synthetic(
         .collect();
     let mut w = world.clone();
     w.sensor.fov_deg = params.fov_deg;
-    w.sensor.max_range = params.max_range_m;
+    w.sensor.max_range = params.max_range;
     w.sensor.azimuth_noise_deg = params.azimuth_noise_deg;
-    w.sensor.range_noise = params.range_noise_m;
+    w.sensor.range_noise = params.range_noise;
     w.robot.max_speed = w.robot.max_speed.max(params.speed);
     let dt = 0.005;
     let sim_params = SimParams {
@@ -275,7 +277,7 @@ pub fn export_synthetic(
     let mut frame_count = 0usize;
     let centre = [0.5 * (b[0] + b[2]), 0.5 * (b[1] + b[3])];
     let ring = 0.3 * (b[2] - b[0]).min(b[3] - b[1]);
-    let (sa, sr) = (params.azimuth_noise_deg.to_radians(), params.range_noise_m);
+    let (sa, sr) = (params.azimuth_noise_deg.to_radians(), params.range_noise);
     let mut tick = 0usize;
     let mut stuck = 0usize;
     while tick < ticks_total {
@@ -351,7 +353,7 @@ pub fn export_synthetic(
                     let (dx, dy) = (q[0] - pose.x, q[1] - pose.y);
                     let d = dx.hypot(dy);
                     let az = wrap_angle(dy.atan2(dx) - pose.theta);
-                    if d < params.max_range_m && az.abs() <= params.fov_deg.to_radians() / 2.0 {
+                    if d < params.max_range && az.abs() <= params.fov_deg.to_radians() / 2.0 {
                         let nb: f64 = rng.sample(StandardNormal);
                         let nr: f64 = rng.sample(StandardNormal);
                         rows.push((

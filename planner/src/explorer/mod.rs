@@ -202,16 +202,21 @@ impl Explorer {
         crate::error::check_range("setup.robot.max_speed", r.max_speed, 1e-3, 100.0)?;
         crate::error::check_range("setup.robot.max_yaw_rate", r.max_yaw_rate, 1e-3, 100.0)?;
         let s = setup.sensor;
-        crate::error::check_range("setup.sensor.fov", s.fov, 1e-3, std::f64::consts::TAU)?;
+        crate::error::check_range("setup.sensor.fov_deg", s.fov_deg, 1e-3, 360.0)?;
         crate::error::check_range("setup.sensor.max_range", s.max_range, 1e-3, 1e4)?;
-        crate::error::check_range("setup.sensor.azimuth_noise", s.azimuth_noise, 0.0, 1.0)?;
+        crate::error::check_range(
+            "setup.sensor.azimuth_noise_deg",
+            s.azimuth_noise_deg,
+            0.0,
+            180.0,
+        )?;
         crate::error::check_range("setup.sensor.range_noise", s.range_noise, 0.0, 100.0)?;
 
         let mut bp = params.belief.clone();
-        bp.sensor.bearing_sigma = s.azimuth_noise.max(1e-4);
-        bp.sensor.range_sigma = s.range_noise.max(1e-4);
+        bp.sensor.azimuth_noise_deg = s.azimuth_noise_deg.max(1e-4_f64.to_degrees());
+        bp.sensor.range_noise = s.range_noise.max(1e-4);
         bp.sensor.max_range = s.max_range;
-        bp.sensor.fov = s.fov;
+        bp.sensor.fov_deg = s.fov_deg;
         let belief = Belief::new(
             st,
             Matrix3::from_diagonal(&nalgebra::Vector3::new(1e-6, 1e-6, 1e-6)),
@@ -221,8 +226,8 @@ impl Explorer {
         // (unless told otherwise).
         let mut qp = params.qualmap;
         if qp.noise_from_sensor {
-            qp.azimuth_noise_deg = s.azimuth_noise.to_degrees();
-            qp.range_noise_m = s.range_noise.max(1e-4);
+            qp.azimuth_noise_deg = s.azimuth_noise_deg;
+            qp.range_noise = s.range_noise.max(1e-4);
         }
         let mut pp = params.pursuit.clone();
         pp.max_speed = r.max_speed;

@@ -43,12 +43,12 @@ pub const MAX_CYCLE_MOTION: f64 = 1000.0;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SensorModel {
-    /// Field of view (rad, 2π = omnidirectional).
-    pub fov: f64,
+    /// Field of view (degrees, 360 = omnidirectional).
+    pub fov_deg: f64,
     /// Detection range (m).
     pub max_range: f64,
-    /// Azimuth noise (standard deviation, rad).
-    pub azimuth_noise: f64,
+    /// Azimuth noise (standard deviation, degrees).
+    pub azimuth_noise_deg: f64,
     /// Range noise (standard deviation, m).
     pub range_noise: f64,
 }
@@ -56,9 +56,9 @@ pub struct SensorModel {
 impl Default for SensorModel {
     fn default() -> Self {
         SensorModel {
-            fov: std::f64::consts::TAU,
+            fov_deg: 360.0,
             max_range: 6.0,
-            azimuth_noise: 1f64.to_radians(),
+            azimuth_noise_deg: 1.0,
             range_noise: 0.02,
         }
     }
@@ -368,8 +368,8 @@ impl ExplorerParams {
                 "qualmap.noise_from_sensor is on: the sensor's noise is used",
             ),
             (
-                "qualmap.range_noise_m",
-                !from_sensor || self.qualmap.range_noise_m == qualmap.range_noise_m,
+                "qualmap.range_noise",
+                !from_sensor || self.qualmap.range_noise == qualmap.range_noise,
                 "qualmap.noise_from_sensor is on: the sensor's noise is used",
             ),
         ];

@@ -17,8 +17,8 @@ impl GainContext<'_> {
     /// expected posterior ISC under the fast single-triplet estimator, views the estimator
     /// rejected summed over the draws). For each of `rescore_samples` draws of (A, B, C)
     /// from the belief: the recorded views (at most `rescore_max_views`) and then `q` are
-    /// simulated with [`simulate_views`] (bearing noise `azimuth_sigma`; heading of each
-    /// move with noise `heading_sigma`), and fed to the estimator as a host map does (a
+    /// simulated with [`simulate_views`] (bearing noise `azimuth_noise_deg`; heading of each
+    /// move with noise `heading_noise_deg`), and fed to the estimator as a host map does (a
     /// rejected view is skipped, so a view from `q` that the estimator rejects is worth
     /// nothing in that draw); the ISC after the last view is averaged over the draws. Present ISC = the host's, else the estimator's mean ISC after the recorded
     /// views, else 0 (no view). The draws, the simulated noise and the estimator seed
@@ -115,8 +115,8 @@ impl GainContext<'_> {
 
     fn noise(&self) -> Noise {
         Noise {
-            azimuth: self.params.azimuth_sigma,
-            heading: self.params.heading_sigma,
+            azimuth: self.params.azimuth_noise_deg.to_radians(),
+            heading: self.params.heading_noise_deg.to_radians(),
         }
     }
 

@@ -8,8 +8,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct GainParams {
-    /// Bearing noise σφ of the camera (rad).
-    pub azimuth_sigma: f64,
+    /// Bearing noise σφ of the camera (standard deviation, degrees).
+    pub azimuth_noise_deg: f64,
     /// Prior standard deviation of a landmark in the surrogate (m).
     pub prior_sigma: f64,
     /// Covariance inflation while a triplet has fewer than three views (1 and 2 views).
@@ -34,8 +34,8 @@ pub struct GainParams {
     /// Stage B: recorded views of a triplet used at most (evenly spaced, first and last
     /// kept), before the candidate's view.
     pub rescore_max_views: usize,
-    /// Stage B: heading noise σψ of the simulated moves (rad).
-    pub heading_sigma: f64,
+    /// Stage B: heading noise σψ of the simulated moves (standard deviation, degrees).
+    pub heading_noise_deg: f64,
     /// Stage B: parameters of the single-triplet estimator (fast method).
     pub estimator: EstimatorParams,
     /// Stage A: a view of a triplet from a new place (beyond the map's view spacing from
@@ -61,7 +61,7 @@ pub struct GainParams {
 impl Default for GainParams {
     fn default() -> Self {
         GainParams {
-            azimuth_sigma: 1f64.to_radians(),
+            azimuth_noise_deg: 1.0,
             prior_sigma: 2.0,
             few_view_inflation: [100.0, 9.0],
             outer_samples: 3,
@@ -73,7 +73,7 @@ impl Default for GainParams {
             rescore_triplets: 4,
             rescore_samples: 3,
             rescore_max_views: 4,
-            heading_sigma: 3f64.to_radians(),
+            heading_noise_deg: 3.0,
             estimator: EstimatorParams::default(),
             min_view_gain: 0.2,
             saturation: 0.8,
@@ -83,11 +83,11 @@ impl Default for GainParams {
 }
 
 impl GainParams {
-    /// Check every field's range: `azimuth_sigma` in (0, π]; `prior_sigma` finite and > 0;
+    /// Check every field's range: `azimuth_noise_deg` in (0, 180]; `prior_sigma` finite and > 0;
     /// `few_view_inflation[i]` finite and ≥ 1; `outer_samples` in 1..=1000;
     /// `inner_samples` in 1..=10 000; `alpha` in [0, 1]; `composition_weight` finite and
     /// ≥ 0; `rescore_top` ≤ 100 000; `rescore_triplets` ≤ 1000; `rescore_samples` and
-    /// `rescore_max_views` in 1..=1000; `heading_sigma` in [0, π]; `min_view_gain` and
+    /// `rescore_max_views` in 1..=1000; `heading_noise_deg` in [0, 180]; `min_view_gain` and
     /// `saturation` in [0, 1]; `scored_triplets` ≤ 100 000; `estimator` by
     /// [`EstimatorParams::validate`] (its field named as `estimator.<field>`). `seed` is
     /// free. O(1).
@@ -95,9 +95,8 @@ impl GainParams {
     /// # Errors
     /// [`PlannerError::InvalidParam`] / [`PlannerError::NonFinite`] naming the first bad field.
     pub fn validate(&self) -> Result<(), PlannerError> {
-        use std::f64::consts::PI;
-        check_positive("azimuth_sigma", self.azimuth_sigma)?;
-        check_range("azimuth_sigma", self.azimuth_sigma, 0.0, PI)?;
+        check_positive("azimuth_noise_deg", self.azimuth_noise_deg)?;
+        check_range("azimuth_noise_deg", self.azimuth_noise_deg, 0.0, 180.0)?;
         check_positive("prior_sigma", self.prior_sigma)?;
         for (i, &f) in self.few_view_inflation.iter().enumerate() {
             check_range(&format!("few_view_inflation[{i}]"), f, 1.0, f64::INFINITY)?;
@@ -115,7 +114,7 @@ impl GainParams {
         check_count("rescore_triplets", self.rescore_triplets, 0, 1000)?;
         check_count("rescore_samples", self.rescore_samples, 1, 1000)?;
         check_count("rescore_max_views", self.rescore_max_views, 1, 1000)?;
-        check_range("heading_sigma", self.heading_sigma, 0.0, PI)?;
+        check_range("heading_noise_deg", self.heading_noise_deg, 0.0, 180.0)?;
         check_range("min_view_gain", self.min_view_gain, 0.0, 1.0)?;
         check_range("saturation", self.saturation, 0.0, 1.0)?;
         check_count("scored_triplets", self.scored_triplets, 0, 100_000)?;

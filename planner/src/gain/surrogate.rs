@@ -114,7 +114,8 @@ pub(super) fn add_view_information(
     v: [f64; 2],
     p: &GainParams,
 ) {
-    let s2 = p.azimuth_sigma * p.azimuth_sigma;
+    let az = p.azimuth_noise_deg.to_radians();
+    let s2 = az * az;
     let dx = l[0] - v[0];
     let dy = l[1] - v[1];
     let r2 = (dx * dx + dy * dy).max(1e-6);

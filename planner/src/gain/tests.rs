@@ -62,17 +62,17 @@ fn params_validate_accepts_defaults_and_names_bad_fields() {
     let cases: Vec<(GainParams, &str)> = vec![
         (
             GainParams {
-                azimuth_sigma: 0.0,
+                azimuth_noise_deg: 0.0,
                 ..d()
             },
-            "azimuth_sigma",
+            "azimuth_noise_deg",
         ),
         (
             GainParams {
-                azimuth_sigma: 4.0,
+                azimuth_noise_deg: 200.0,
                 ..d()
             },
-            "azimuth_sigma",
+            "azimuth_noise_deg",
         ),
         (
             GainParams {
@@ -133,10 +133,10 @@ fn params_validate_accepts_defaults_and_names_bad_fields() {
         ),
         (
             GainParams {
-                heading_sigma: -0.1,
+                heading_noise_deg: -0.1,
                 ..d()
             },
-            "heading_sigma",
+            "heading_noise_deg",
         ),
         (
             GainParams {
