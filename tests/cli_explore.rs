@@ -416,3 +416,53 @@ fn print_params_prints_the_defaults_that_read_back() {
     );
     assert_eq!(again, defaults);
 }
+
+/// Renamed sensor parameters: an old name whose unit was radians is refused as an
+/// unknown field (read as degrees it would be wrong), an old name with the same unit is
+/// still read under the new one.
+#[test]
+fn renamed_sensor_params_old_radian_names_exit_2_same_unit_aliases_read() {
+    let tmp = tempfile::tempdir().unwrap();
+    let refused = [
+        (
+            r#"{"nbv": {"gain": {"azimuth_sigma": 0.02}}}"#,
+            "nbv.gain.azimuth_sigma",
+        ),
+        (
+            r#"{"nbv": {"gain": {"heading_sigma": 0.05}}}"#,
+            "nbv.gain.heading_sigma",
+        ),
+        (
+            r#"{"belief": {"sensor": {"bearing_sigma": 0.02}}}"#,
+            "belief.sensor.bearing_sigma",
+        ),
+        (
+            r#"{"belief": {"sensor": {"fov": 6.28}}}"#,
+            "belief.sensor.fov",
+        ),
+    ];
+    for (i, (text, field)) in refused.iter().enumerate() {
+        let p = tmp.path().join(format!("r{i}.json"));
+        std::fs::write(&p, text).unwrap();
+        assert_exit2(
+            &["explore", "--print-params", "--params", p.to_str().unwrap()],
+            field,
+        );
+    }
+    let p = tmp.path().join("alias.json");
+    std::fs::write(
+        &p,
+        r#"{"qualmap": {"noise_from_sensor": false, "range_noise_m": 0.03},
+            "nbv": {"gain": {"azimuth_noise_deg": 2.0, "heading_noise_deg": 4.0}}}"#,
+    )
+    .unwrap();
+    let v = run_ok(
+        &["explore", "--print-params", "--params", p.to_str().unwrap()],
+        "",
+    );
+    assert_eq!(v["qualmap"]["range_noise"], 0.03);
+    assert!(v["qualmap"].get("range_noise_m").is_none());
+    assert_eq!(v["nbv"]["gain"]["azimuth_noise_deg"], 2.0);
+    assert_eq!(v["nbv"]["gain"]["heading_noise_deg"], 4.0);
+    assert_eq!(v["belief"]["sensor"]["fov_deg"], 360.0);
+}

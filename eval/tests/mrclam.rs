@@ -189,3 +189,16 @@ fn a_real_copy_when_given() {
         assert!(r.observed.triplets > 0);
     }
 }
+
+/// The metre fields renamed to the world file's names (`range_noise`, `max_range`) still
+/// read under their old names (`range_noise_m`, `max_range_m`).
+#[test]
+fn renamed_metre_fields_read_under_their_old_names() {
+    let e: ExportParams =
+        serde_json::from_str(r#"{"range_noise_m": 0.07, "max_range_m": 5.0}"#).unwrap();
+    assert_eq!((e.range_noise, e.max_range), (0.07, 5.0));
+    let m: MrclamParams = serde_json::from_str(r#"{"range_noise_m": 0.07}"#).unwrap();
+    assert_eq!(m.range_noise, 0.07);
+    let back = serde_json::to_value(e).unwrap();
+    assert!(back.get("range_noise_m").is_none() && back.get("max_range").is_some());
+}
