@@ -416,7 +416,8 @@ impl Explorer {
     /// The qualitative map: ``{"ids": uint32 (N, 3), "p": float64 (N, 20), "observed":
     /// bool (N,)}`` — every triplet with an estimate (canonical ids ``a < b < c``, read
     /// as AB:C, in lexicographic order), its distribution over the 20 EDC states (column
-    /// 0 = state 1), and whether it was observed (else composed).
+    /// 0 = state 1), whether it was observed (else predicted), and ``source``: where the
+    /// estimate came from (``"observed"``, ``"composed"``, ``"metric"`` or ``"fused"``).
     fn qualmap<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
         let est = self.core()?.qualmap().estimates();
         let n = est.len();
@@ -433,12 +434,20 @@ impl Explorer {
             p.extend_from_slice(&e.p);
         }
         let observed: Vec<bool> = est.iter().map(|e| e.source == Source::Observed).collect();
+        let mut source: Vec<String> = Vec::with_capacity(n);
+        for e in &est {
+            match serde_json::to_value(e.source) {
+                Ok(serde_json::Value::String(s)) => source.push(s),
+                _ => return Err(internal(format!("estimate {:?}: unnamed source", e.id))),
+            }
+        }
         let d = PyDict::new(py);
         let ids = Array2::from_shape_vec((n, 3), ids).map_err(|e| internal(e.to_string()))?;
         let p = Array2::from_shape_vec((n, 20), p).map_err(|e| internal(e.to_string()))?;
         d.set_item("ids", ids.into_pyarray(py))?;
         d.set_item("p", p.into_pyarray(py))?;
         d.set_item("observed", PyArray1::from_vec(py, observed))?;
+        d.set_item("source", source)?;
         Ok(d)
     }
 

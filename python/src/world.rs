@@ -158,6 +158,35 @@ impl World {
                 observed.len()
             )));
         }
+        // Optional `source` (the names of `qmap::qualmap::Source`); without it every
+        // triplet not observed counts as composed.
+        let sources: Option<Vec<Source>> = match qualmap.get_item("source") {
+            Ok(v) => {
+                let names: Vec<String> = v
+                    .extract()
+                    .map_err(|_| bad("qualmap['source'] must be a sequence of strings"))?;
+                if names.len() != n {
+                    return Err(bad(format!(
+                        "qualmap['source'] has {} entries, expected {n}",
+                        names.len()
+                    )));
+                }
+                let mut out = Vec::with_capacity(n);
+                for (i, s) in names.into_iter().enumerate() {
+                    out.push(
+                        serde_json::from_value(serde_json::Value::String(s.clone())).map_err(
+                            |_| {
+                                bad(format!(
+                                    "qualmap['source'][{i}] is not a source name, got {s:?}"
+                                ))
+                            },
+                        )?,
+                    );
+                }
+                Some(out)
+            }
+            Err(_) => None,
+        };
         let mut est = Vec::with_capacity(n);
         for i in 0..n {
             let mut id = [0u32; 3];
@@ -173,10 +202,10 @@ impl World {
             est.push(Estimate {
                 id,
                 p: p.row(i).to_vec(),
-                source: if observed[i] {
-                    Source::Observed
-                } else {
-                    Source::Composed
+                source: match &sources {
+                    Some(s) => s[i],
+                    None if observed[i] => Source::Observed,
+                    None => Source::Composed,
                 },
             });
         }
