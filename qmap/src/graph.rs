@@ -538,6 +538,104 @@ impl TripletGraph {
         })
     }
 
+    /// [`TripletGraph::propagate_with`] on the part of the graph that `region` can change:
+    /// the variables of `region`, every factor or link touching one of them, and the
+    /// variables of those factors (the boundary). A boundary variable is fixed at its own
+    /// estimate, else at `fixed(id)`; one with neither stays free. The result holds the
+    /// region and boundary triplets only (ascending insertion order).
+    ///
+    /// When every triplet outside `region` is observed or fixed — the case of an
+    /// incremental pass, which re-propagates a neighbourhood of what changed and pins the
+    /// rest at its previous marginals — the region's marginals equal those of
+    /// `propagate_with` over the whole graph with the same fixed values: factors with no
+    /// region variable propose nothing to it, and the sub-model keeps the variables' and
+    /// factors' relative order, so greedy breaks ties as it would on the whole graph.
+    /// Errors on an unknown id in `region`. `O(R·d + method on the sub-model)` for `R`
+    /// region triplets of degree `d`.
+    pub fn propagate_region<'d>(
+        &self,
+        method: &Method,
+        region: &BTreeSet<TripletId>,
+        fixed: impl Fn(TripletId) -> Option<&'d Dist>,
+    ) -> Result<TripletMarginals, QmapError> {
+        let mut touching: Vec<NodeIndex> = Vec::new();
+        let mut vars: Vec<u32> = Vec::with_capacity(region.len());
+        for id in region {
+            let n = *self.index.get(id).ok_or(QmapError::UnknownTriplet(*id))?;
+            vars.push(self.triplet(n).1);
+            touching.extend(self.graph.neighbors(n));
+        }
+        touching.sort_unstable();
+        touching.dedup();
+        for &f in &touching {
+            match &self.graph[f] {
+                GNode::Composition { vars: v } => vars.extend_from_slice(v),
+                GNode::PermLink { vars: v, .. } => vars.extend_from_slice(v),
+                GNode::Triplet { .. } => {}
+            }
+        }
+        vars.sort_unstable();
+        vars.dedup();
+        let local = |v: u32| vars.binary_search(&v).unwrap_or(usize::MAX);
+        let mut m = Model::new(NUM_STATES);
+        let mut ids = Vec::with_capacity(vars.len());
+        for &v in &vars {
+            let (id, _, own) = self.triplet(self.triplets[v as usize]);
+            let prior = match own {
+                Some(d) => Some(d),
+                None if !region.contains(&id) => fixed(id),
+                None => None,
+            };
+            m.add_var(prior.map(|d| &d.probs()[..]))?;
+            ids.push(id);
+        }
+        // Compositions first, then links, each in insertion order (as `model_with`).
+        let table = self.table.unwrap_or_else(default_table);
+        let comp = m.add_potential(table.potential())?;
+        for &f in &touching {
+            if let GNode::Composition { vars: v } = &self.graph[f] {
+                m.add_factor(&[local(v[0]), local(v[1]), local(v[2])], comp)?;
+            }
+        }
+        let tables = default_perm_tables();
+        let mut pot_of: HashMap<Perm, u32> = HashMap::new();
+        for &f in &touching {
+            if let GNode::PermLink { vars: v, perm } = &self.graph[f] {
+                let pid = match pot_of.get(perm) {
+                    Some(&p) => p,
+                    None => {
+                        let p = m.add_potential(tables.get(*perm).potential())?;
+                        pot_of.insert(*perm, p);
+                        p
+                    }
+                };
+                m.add_factor(&[local(v[0]), local(v[1])], pid)?;
+            }
+        }
+        let raw = match method {
+            Method::Exact(p) => exact(&m, p)?,
+            Method::Greedy => greedy(&m)?,
+            Method::LoopyBp(p) => loopy_bp(&m, p)?,
+        };
+        let dists = raw
+            .marginals
+            .iter()
+            .map(|p| Dist::from_weights(p))
+            .collect::<Result<Vec<_>, _>>()?;
+        let observed = (0..ids.len()).map(|v| m.prior(v).is_some()).collect();
+        let order = raw.order.iter().map(|&v| ids[v]).collect();
+        let index = ids.iter().enumerate().map(|(v, &id)| (id, v)).collect();
+        Ok(TripletMarginals {
+            reached: raw.reached.clone(),
+            ids,
+            dists,
+            observed,
+            order,
+            raw,
+            index,
+        })
+    }
+
     /// Composition levels (decay model, [`crate::propagate::decay`]) per triplet in
     /// insertion order: observed triplets start at their ISC, `extra` adds or overrides
     /// starting levels (hypothetical observations). Errors on unknown ids or a level
@@ -630,6 +728,60 @@ mod tests {
                 assert!((e.marginals[v][k] - b.marginals[v][k]).abs() < 1e-12);
             }
         }
+    }
+
+    /// The region pass equals the whole-graph pass with the rest pinned, on graphs with
+    /// ties (one-hot observations) and permutation links.
+    #[test]
+    fn region_pass_equals_the_pinned_whole_graph_pass() {
+        use rand::rngs::ChaCha8Rng;
+        use rand::{RngExt, SeedableRng};
+        for seed in 0..6u64 {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let mut g = TripletGraph::new(GraphParams {
+                auto_factors: true,
+                perm_links: seed % 2 == 1,
+            });
+            let lms: Vec<u32> = (1..=6).collect();
+            g.add_all_triplets(&lms).unwrap();
+            let ids = g.node_ids();
+            for id in &ids {
+                if rng.random::<f64>() < 0.2 {
+                    let d = if rng.random::<f64>() < 0.5 {
+                        Dist::one_hot(State::new(rng.random_range(1..=20)).unwrap())
+                    } else {
+                        let w: Vec<f64> = (0..20).map(|_| rng.random::<f64>()).collect();
+                        Dist::from_weights(&w).unwrap()
+                    };
+                    g.observe(*id, Some(d)).unwrap();
+                }
+            }
+            let before = g.propagate(&Method::Greedy).unwrap();
+            let seeds = [ids[rng.random_range(0..ids.len())]];
+            let region: BTreeSet<TripletId> = g.neighbourhood(&seeds, 1).into_iter().collect();
+            let pinned: Vec<(TripletId, Dist)> = ids
+                .iter()
+                .filter(|id| !region.contains(*id) && g.estimate(**id).unwrap().is_none())
+                .map(|id| (*id, before.get(*id).unwrap().clone()))
+                .collect();
+            let whole = g.propagate_with(&Method::Greedy, &pinned).unwrap();
+            let lookup: HashMap<TripletId, Dist> = pinned.iter().cloned().collect();
+            let part = g
+                .propagate_region(&Method::Greedy, &region, |id| lookup.get(&id))
+                .unwrap();
+            assert!(part.ids.len() <= ids.len());
+            for id in &region {
+                assert_eq!(part.get(*id), whole.get(*id), "seed {seed}, {id:?}");
+                let (v, w) = (part.index[id], whole.index[id]);
+                assert_eq!(part.reached[v], whole.reached[w]);
+            }
+        }
+        let g = TripletGraph::default();
+        let bad: BTreeSet<TripletId> = [[1, 2, 3]].into_iter().collect();
+        assert!(matches!(
+            g.propagate_region(&Method::Greedy, &bad, |_| None),
+            Err(QmapError::UnknownTriplet(_))
+        ));
     }
 
     #[test]

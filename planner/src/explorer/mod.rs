@@ -73,11 +73,12 @@ pub use memory::{FailedGoal, GoalMemory};
 pub use params::{ExplorerParams, ExplorerSetup, MAX_CYCLE_MOTION, RobotModel, SensorModel};
 
 pub use policy::{
-    DecisionContext, FrontierGoal, FrontierGoals, FrontierPolicy, GoalKind, NbvPolicy, Outcome,
-    Plan, Policy, PolicyKind, RandomPolicy,
+    DecisionContext, FrontierGoal, FrontierGoals, FrontierPolicy, GoalKind, LazyReach, NbvPolicy,
+    Outcome, Plan, Policy, PolicyKind, RandomPolicy,
 };
 pub use safety::{motion_unsafe, remaining_path};
 
+use std::cell::LazyCell;
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Instant;
 
@@ -947,13 +948,18 @@ impl Explorer {
         self.changed.clear();
         let cylinders = self.cylinders();
         let reach_radius = self.params.reach_radius(r);
-        let reach = self.clearance.reach(
-            Point::new(here.x, here.y),
-            reach_radius,
-            &cylinders,
-            reach_radius + 0.2,
-            plan_radius + 0.2,
-        );
+        // Computed on first use only: the nbv policy needs it just for its frontier
+        // fallback and for goals the roadmap does not reach.
+        let clearance = &self.clearance;
+        let reach: LazyReach<'_> = LazyCell::new(Box::new(move || {
+            clearance.reach(
+                Point::new(here.x, here.y),
+                reach_radius,
+                &cylinders,
+                reach_radius + 0.2,
+                plan_radius + 0.2,
+            )
+        }));
         let outcome = {
             let prm = self
                 .prm
@@ -977,6 +983,7 @@ impl Explorer {
             };
             self.policy.decide(&mut ctx)?
         };
+        drop(reach);
         let ms = t0.elapsed().as_secs_f64() * 1000.0;
         self.decisions += 1;
         let (plan, stop) = match outcome {

@@ -22,6 +22,9 @@
 //! frontiers remain, and skipped for good once the place is blacklisted.
 //! `O(F · 32 · (s/cell)²)`.
 
+use std::cell::LazyCell;
+use std::ops::Deref;
+
 use rand::RngExt;
 use rand::rngs::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -113,8 +116,9 @@ pub struct DecisionContext<'a> {
     /// The persistent roadmap.
     pub prm: &'a mut Prm,
     /// Clearance-grid costs from the robot for the robot's own disc plus a margin
-    /// ([`ExplorerParams::reach_radius`]).
-    pub reach: &'a Reach,
+    /// ([`ExplorerParams::reach_radius`]); the core computes it on first use (a
+    /// [`LazyReach`]).
+    pub reach: &'a (dyn Deref<Target = Reach> + 'a),
     /// Failed and reached goals.
     pub memory: &'a GoalMemory,
     /// The robot.
@@ -128,6 +132,10 @@ pub struct DecisionContext<'a> {
     /// The core's parameters.
     pub params: &'a ExplorerParams,
 }
+
+/// A [`Reach`] computed on first dereference (a Dijkstra over the whole clearance grid,
+/// which a decision often does not need).
+pub type LazyReach<'a> = LazyCell<Reach, Box<dyn FnOnce() -> Reach + 'a>>;
 
 fn pt(p: [f64; 2]) -> Point {
     Point::new(p[0], p[1])

@@ -81,23 +81,40 @@ pub(super) fn sparse_composition_levels(
     levels: &FxHashMap<Tri, f64>,
     alpha: f64,
 ) -> FxHashMap<Tri, f64> {
+    use rayon::prelude::*;
     let f = 1.0 - alpha * alpha;
-    let mut out: FxHashMap<Tri, f64> = FxHashMap::default();
-    for (&[b, w], list) in pairs {
-        for (x, &(a, l1)) in list.iter().enumerate() {
-            for &(d, l2) in &list[x + 1..] {
-                let v = f * (l1 + l2) / 2.0;
-                for target in [sort3(a, b, d), sort3(a, w, d)] {
-                    if levels.get(&target).is_some_and(|l| *l > 0.0) {
-                        continue;
-                    }
-                    let e = out.entry(target).or_insert(0.0);
-                    if v > *e {
-                        *e = v;
+    // Per pair in parallel, each worker keeping its best per target, merged by maximum
+    // (the result does not depend on the split).
+    let lists: Vec<_> = pairs.iter().collect();
+    let keep_max = |out: &mut FxHashMap<Tri, f64>, target: Tri, v: f64| {
+        let e = out.entry(target).or_insert(0.0);
+        if v > *e {
+            *e = v;
+        }
+    };
+    lists
+        .par_iter()
+        .fold(FxHashMap::default, |mut out, &(&[b, w], list)| {
+            for (x, &(a, l1)) in list.iter().enumerate() {
+                for &(d, l2) in &list[x + 1..] {
+                    let v = f * (l1 + l2) / 2.0;
+                    for target in [sort3(a, b, d), sort3(a, w, d)] {
+                        if levels.get(&target).is_some_and(|l| *l > 0.0) {
+                            continue;
+                        }
+                        keep_max(&mut out, target, v);
                     }
                 }
             }
-        }
-    }
-    out
+            out
+        })
+        .reduce(FxHashMap::default, |mut x, mut y| {
+            if x.len() < y.len() {
+                std::mem::swap(&mut x, &mut y);
+            }
+            for (t, v) in y {
+                keep_max(&mut x, t, v);
+            }
+            x
+        })
 }

@@ -6,7 +6,7 @@ use std::collections::BTreeSet;
 
 use rayon::prelude::*;
 
-use super::params::Prediction;
+use super::params::{Prediction, QualMapParams};
 use super::{QualMap, Source};
 use crate::dist::Dist;
 use crate::error::QmapError;
@@ -38,6 +38,33 @@ type MetricJob = (TripletId, [f64; 6], [[f64; 6]; 6], [f64; 6], u64);
 
 /// One metric classification run: triplet, mean, σ, result.
 type MetricDone = (TripletId, [f64; 6], [f64; 6], Option<Dist>);
+
+/// The metric classifications one prediction step will run ([`QualMap::metric_plan`]):
+/// the kept unobserved triplets to answer, the stale ones to classify again, and the
+/// covariance factor they are drawn with.
+#[derive(Debug, Default)]
+pub(super) struct MetricPlan {
+    targets: Vec<TripletId>,
+    jobs: Vec<MetricJob>,
+    inflation: f64,
+}
+
+/// Run a plan's classifications ([`classify_gaussian`] of each stale triplet's Gaussian,
+/// its covariance scaled by the plan's factor), in parallel and collected in job order.
+/// A pure function of the plan, so it may run beside the composition pass.
+/// `O(jobs · metric_samples)`.
+pub(super) fn run_metric_jobs(plan: &MetricPlan, p: &QualMapParams) -> Vec<MetricDone> {
+    let inflation = plan.inflation;
+    plan.jobs
+        .par_iter()
+        .map(|(t, mean, cov, sd, seed)| {
+            let scaled: [[f64; 6]; 6] =
+                std::array::from_fn(|r| std::array::from_fn(|c| cov[r][c] * inflation));
+            let d = classify_gaussian(mean, &scaled, p.metric_samples, p.metric_pseudocount, *seed);
+            (*t, *mean, *sd, d)
+        })
+        .collect()
+}
 
 /// One cached metric classification: the Gaussian's mean and standard deviations, the
 /// covariance factor it was drawn with, the result.
@@ -133,16 +160,27 @@ fn fuse(c: &Dist, m: &Dist, w: f64) -> Dist {
 
 impl QualMap {
     /// Refresh the metric classifications (at most `refresh` of them, the stalest first;
-    /// 0: every stale one) and the predictions (see [`QualMap::propagate_with_metric`]).
+    /// 0: every stale one) and the predictions (see [`QualMap::propagate_with_metric`]):
+    /// [`QualMap::metric_plan`], [`run_metric_jobs`], [`QualMap::apply_predictions`].
     /// `O(kept triplets · log + samples · refreshed)`.
     pub(super) fn predict(&mut self, belief: &dyn MetricBelief, refresh: usize) {
+        let plan = self.metric_plan(belief, refresh);
+        let done = run_metric_jobs(&plan, &self.params);
+        self.apply_predictions(plan, done);
+    }
+
+    /// The first step of [`QualMap::predict`]: drop the metric classifications of triplets
+    /// no longer kept (or whose landmarks the filter lost), and list the stale ones to
+    /// classify again — at most `refresh` (0: all), the stalest first. It reads the graph's
+    /// nodes, the observed set and the metric cache only, so it may run before the
+    /// composition pass and its jobs beside it. `O(kept triplets · log)`.
+    pub(super) fn metric_plan(&mut self, belief: &dyn MetricBelief, refresh: usize) -> MetricPlan {
         self.predicted.clear();
         self.metric_active = self.params.prediction != Prediction::Composition;
         if self.params.prediction == Prediction::Composition {
             self.metric.clear();
-            return;
+            return MetricPlan::default();
         }
-        let p = self.params;
         let inflation = self.metric_factor(belief);
         let targets: Vec<TripletId> = self
             .graph
@@ -174,17 +212,18 @@ impl QualMap {
             stale.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.0.cmp(&y.1.0)));
             stale.truncate(refresh);
         }
-        let jobs: Vec<MetricJob> = stale.into_iter().map(|(_, j)| j).collect();
-        let done: Vec<MetricDone> = jobs
-            .into_par_iter()
-            .map(|(t, mean, cov, sd, seed)| {
-                let scaled: [[f64; 6]; 6] =
-                    std::array::from_fn(|r| std::array::from_fn(|c| cov[r][c] * inflation));
-                let d =
-                    classify_gaussian(&mean, &scaled, p.metric_samples, p.metric_pseudocount, seed);
-                (t, mean, sd, d)
-            })
-            .collect();
+        MetricPlan {
+            targets,
+            jobs: stale.into_iter().map(|(_, j)| j).collect(),
+            inflation,
+        }
+    }
+
+    /// The last step of [`QualMap::predict`]: store the fresh classifications and answer
+    /// every kept unobserved triplet from its metric classification and (fused) its
+    /// composed marginal. `O(targets + refreshed)`.
+    pub(super) fn apply_predictions(&mut self, plan: MetricPlan, done: Vec<MetricDone>) {
+        let p = self.params;
         for (t, mean, sd, d) in done {
             match d {
                 Some(dist) => {
@@ -193,7 +232,7 @@ impl QualMap {
                         MetricEntry {
                             mean,
                             sd,
-                            inflation,
+                            inflation: plan.inflation,
                             dist,
                         },
                     );
@@ -203,7 +242,7 @@ impl QualMap {
                 }
             }
         }
-        for t in targets {
+        for t in plan.targets {
             let m = self.metric.get(&t).map(|e| &e.dist);
             let c = self.composed.get(&t);
             let answer = match (p.prediction, c, m) {

@@ -605,10 +605,20 @@ impl QualMap {
             }
             self.composed.clear();
             self.changed_obs.clear();
+            self.predict(belief, refresh);
         } else {
-            self.compose_pass(method)?;
+            // The metric jobs read none of what the composition pass writes (the graph's
+            // observations, the composed marginals), so they run beside it; the result is
+            // the same as one after the other.
+            let plan = self.metric_plan(belief, refresh);
+            let params = self.params;
+            let (composed, done) = rayon::join(
+                || self.compose_pass(method),
+                || metric::run_metric_jobs(&plan, &params),
+            );
+            composed?;
+            self.apply_predictions(plan, done);
         }
-        self.predict(belief, refresh);
         Ok(())
     }
 
@@ -699,13 +709,12 @@ impl QualMap {
             .neighbourhood(&seeds, self.params.repropagate_hops)
             .into_iter()
             .collect();
-        let pinned: Vec<(TripletId, Dist)> = self
-            .composed
-            .iter()
-            .filter(|(id, _)| !region.contains(*id))
-            .map(|(id, d)| (*id, d.clone()))
-            .collect();
-        let m = self.graph.propagate_with(method, &pinned)?;
+        // Only the region can change: the rest stays at its marginals, and the pass runs
+        // on the region and its boundary (`TripletGraph::propagate_region`).
+        let composed = &self.composed;
+        let m = self
+            .graph
+            .propagate_region(method, &region, |id| composed.get(&id))?;
         for (v, id) in m.ids.iter().enumerate() {
             if !region.contains(id) || self.observed.contains_key(id) {
                 continue;
