@@ -452,17 +452,47 @@ impl TripletGraph {
     }
 
     /// Add the composition table (the default one unless [`TripletGraph::set_table`] chose
-    /// another) as a potential of `m` and one factor per
-    /// composition node (variables = triplet indices). `O(F)`.
-    fn add_compositions(&self, m: &mut Model) -> Result<(), QmapError> {
+    /// another) as a potential of `m` and one factor per composition node among `nodes`
+    /// (in their order), its variables mapped by `local` (the identity for the whole
+    /// graph's model). `O(F)`.
+    fn add_compositions(
+        &self,
+        m: &mut Model,
+        nodes: &[NodeIndex],
+        local: impl Fn(u32) -> usize,
+    ) -> Result<(), QmapError> {
         let table = self.table.unwrap_or_else(default_table);
         let comp = m.add_potential(table.potential())?;
-        for &f in &self.factors {
+        for &f in nodes {
             if let GNode::Composition { vars } = &self.graph[f] {
-                m.add_factor(
-                    &[vars[0] as usize, vars[1] as usize, vars[2] as usize],
-                    comp,
-                )?;
+                m.add_factor(&[local(vars[0]), local(vars[1]), local(vars[2])], comp)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// One factor per permutation link among `nodes` (in their order), its variables
+    /// mapped by `local`, with one potential per permutation used (added on first use).
+    /// `O(L)`.
+    fn add_links(
+        &self,
+        m: &mut Model,
+        nodes: &[NodeIndex],
+        local: impl Fn(u32) -> usize,
+    ) -> Result<(), QmapError> {
+        let mut pot_of: HashMap<Perm, u32> = HashMap::new();
+        for &f in nodes {
+            if let GNode::PermLink { vars, perm } = &self.graph[f] {
+                let pid = match pot_of.get(perm) {
+                    Some(&p) => p,
+                    None => {
+                        let pot: Arc<Potential> = default_perm_tables().get(*perm).potential();
+                        let p = m.add_potential(pot)?;
+                        pot_of.insert(*perm, p);
+                        p
+                    }
+                };
+                m.add_factor(&[local(vars[0]), local(vars[1])], pid)?;
             }
         }
         Ok(())
@@ -477,25 +507,8 @@ impl TripletGraph {
             let v = self.var(*id).ok_or(QmapError::UnknownTriplet(*id))?;
             m.set_prior(v as usize, Some(&d.probs()[..]))?;
         }
-        self.add_compositions(&mut m)?;
-        if !self.links.is_empty() {
-            let tables = default_perm_tables();
-            let mut pot_of: HashMap<Perm, u32> = HashMap::new();
-            for &f in &self.links {
-                if let GNode::PermLink { vars, perm } = &self.graph[f] {
-                    let pid = match pot_of.get(perm) {
-                        Some(&p) => p,
-                        None => {
-                            let pot: Arc<Potential> = tables.get(*perm).potential();
-                            let p = m.add_potential(pot)?;
-                            pot_of.insert(*perm, p);
-                            p
-                        }
-                    };
-                    m.add_factor(&[vars[0] as usize, vars[1] as usize], pid)?;
-                }
-            }
-        }
+        self.add_compositions(&mut m, &self.factors, |v| v as usize)?;
+        self.add_links(&mut m, &self.links, |v| v as usize)?;
         Ok(m)
     }
 
@@ -513,29 +526,7 @@ impl TripletGraph {
         extra: &[(TripletId, Dist)],
     ) -> Result<TripletMarginals, QmapError> {
         let m = self.model_with(extra)?;
-        let raw = match method {
-            Method::Exact(p) => exact(&m, p)?,
-            Method::Greedy => greedy(&m)?,
-            Method::LoopyBp(p) => loopy_bp(&m, p)?,
-        };
-        let ids = self.node_ids();
-        let dists = raw
-            .marginals
-            .iter()
-            .map(|p| Dist::from_weights(p))
-            .collect::<Result<Vec<_>, _>>()?;
-        let observed = (0..ids.len()).map(|v| m.prior(v).is_some()).collect();
-        let order = raw.order.iter().map(|&v| ids[v]).collect();
-        let index = ids.iter().enumerate().map(|(v, &id)| (id, v)).collect();
-        Ok(TripletMarginals {
-            reached: raw.reached.clone(),
-            ids,
-            dists,
-            observed,
-            order,
-            raw,
-            index,
-        })
+        solve(method, &m, self.node_ids())
     }
 
     /// [`TripletGraph::propagate_with`] on the part of the graph that `region` can change:
@@ -590,50 +581,9 @@ impl TripletGraph {
             ids.push(id);
         }
         // Compositions first, then links, each in insertion order (as `model_with`).
-        let table = self.table.unwrap_or_else(default_table);
-        let comp = m.add_potential(table.potential())?;
-        for &f in &touching {
-            if let GNode::Composition { vars: v } = &self.graph[f] {
-                m.add_factor(&[local(v[0]), local(v[1]), local(v[2])], comp)?;
-            }
-        }
-        let tables = default_perm_tables();
-        let mut pot_of: HashMap<Perm, u32> = HashMap::new();
-        for &f in &touching {
-            if let GNode::PermLink { vars: v, perm } = &self.graph[f] {
-                let pid = match pot_of.get(perm) {
-                    Some(&p) => p,
-                    None => {
-                        let p = m.add_potential(tables.get(*perm).potential())?;
-                        pot_of.insert(*perm, p);
-                        p
-                    }
-                };
-                m.add_factor(&[local(v[0]), local(v[1])], pid)?;
-            }
-        }
-        let raw = match method {
-            Method::Exact(p) => exact(&m, p)?,
-            Method::Greedy => greedy(&m)?,
-            Method::LoopyBp(p) => loopy_bp(&m, p)?,
-        };
-        let dists = raw
-            .marginals
-            .iter()
-            .map(|p| Dist::from_weights(p))
-            .collect::<Result<Vec<_>, _>>()?;
-        let observed = (0..ids.len()).map(|v| m.prior(v).is_some()).collect();
-        let order = raw.order.iter().map(|&v| ids[v]).collect();
-        let index = ids.iter().enumerate().map(|(v, &id)| (id, v)).collect();
-        Ok(TripletMarginals {
-            reached: raw.reached.clone(),
-            ids,
-            dists,
-            observed,
-            order,
-            raw,
-            index,
-        })
+        self.add_compositions(&mut m, &touching, local)?;
+        self.add_links(&mut m, &touching, local)?;
+        solve(method, &m, ids)
     }
 
     /// Composition levels (decay model, [`crate::propagate::decay`]) per triplet in
@@ -659,9 +609,36 @@ impl TripletGraph {
         for _ in &self.triplets {
             m.add_var(None)?;
         }
-        self.add_compositions(&mut m)?;
+        self.add_compositions(&mut m, &self.factors, |v| v as usize)?;
         Ok(decay(&m, &init, alpha)?.level)
     }
+}
+
+/// Run `method` on `m` and label its marginals with `ids` (the triplet of each model
+/// variable, in variable order). Cost: that of the method.
+fn solve(method: &Method, m: &Model, ids: Vec<TripletId>) -> Result<TripletMarginals, QmapError> {
+    let raw = match method {
+        Method::Exact(p) => exact(m, p)?,
+        Method::Greedy => greedy(m)?,
+        Method::LoopyBp(p) => loopy_bp(m, p)?,
+    };
+    let dists = raw
+        .marginals
+        .iter()
+        .map(|p| Dist::from_weights(p))
+        .collect::<Result<Vec<_>, _>>()?;
+    let observed = (0..ids.len()).map(|v| m.prior(v).is_some()).collect();
+    let order = raw.order.iter().map(|&v| ids[v]).collect();
+    let index = ids.iter().enumerate().map(|(v, &id)| (id, v)).collect();
+    Ok(TripletMarginals {
+        reached: raw.reached.clone(),
+        ids,
+        dists,
+        observed,
+        order,
+        raw,
+        index,
+    })
 }
 
 #[cfg(test)]
