@@ -119,6 +119,16 @@ impl Dist {
         (1.0 - self.entropy() / max_entropy()).clamp(0.0, 1.0)
     }
 
+    /// Total-variation distance `½·Σ|pᵢ − qᵢ|` to `other` (0 equal, 1 disjoint). O(20).
+    pub fn total_variation(&self, other: &Dist) -> f64 {
+        0.5 * self
+            .p
+            .iter()
+            .zip(other.p.iter())
+            .map(|(a, b)| (a - b).abs())
+            .sum::<f64>()
+    }
+
     /// The most probable state; ties go to the lowest state number. O(20).
     pub fn argmax(&self) -> State {
         let mut best = 0;

@@ -432,12 +432,7 @@ fn normalise(w: &[f64; 20]) -> Option<Dist> {
 
 /// Total-variation distance ½Σ|pᵢ − qᵢ|.
 pub fn tv(p: &Dist, q: &Dist) -> f64 {
-    0.5 * p
-        .probs()
-        .iter()
-        .zip(q.probs())
-        .map(|(a, b)| (a - b).abs())
-        .sum::<f64>()
+    p.total_variation(q)
 }
 
 /// The gold posterior of three views (see the module docs). Noise widths are floored at

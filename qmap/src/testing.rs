@@ -266,12 +266,7 @@ pub fn check_one_hot_row(
 
 /// Total-variation distance ½Σ|pᵢ − qᵢ|.
 fn tv(p: &Dist, q: &Dist) -> f64 {
-    0.5 * p
-        .probs()
-        .iter()
-        .zip(q.probs())
-        .map(|(a, b)| (a - b).abs())
-        .sum::<f64>()
+    p.total_variation(q)
 }
 
 /// Mirror and swap symmetry of a triplet estimator `f` on `views`: the mirrored views

@@ -674,11 +674,24 @@ impl QualMap {
             self.changed_obs.clear();
             return Ok(());
         }
-        for id in &self.changed_obs {
-            if let Some(d) = self.observed.get(id) {
-                self.graph.observe(*id, Some(d.clone()))?;
+        // A changed estimate within `repropagate_tolerance` of the one the graph holds
+        // leaves the graph as it is (and seeds no re-propagation).
+        let tol = self.params.repropagate_tolerance;
+        let mut moved: BTreeSet<TripletId> = BTreeSet::new();
+        for id in std::mem::take(&mut self.changed_obs) {
+            let Some(d) = self.observed.get(&id) else {
+                continue;
+            };
+            if let Ok(Some(g)) = self.graph.estimate(id)
+                && tol > 0.0
+                && d.total_variation(g) <= tol
+            {
+                continue;
             }
+            self.graph.observe(id, Some(d.clone()))?;
+            moved.insert(id);
         }
+        self.changed_obs = moved;
         let incremental = self.params.incremental
             && matches!(method, PropMethod::Greedy)
             && !self.composed.is_empty();

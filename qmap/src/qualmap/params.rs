@@ -100,6 +100,13 @@ pub struct QualMapParams {
     pub incremental: bool,
     /// Factor steps around a change that [`QualMapParams::incremental`] re-propagates.
     pub repropagate_hops: usize,
+    /// An observed triplet's new estimate within this total-variation distance
+    /// (`½·Σ|p − q|`) of the one the triplet graph holds is not handed to the graph, so it
+    /// seeds no re-propagation (the map still answers with the new estimate; the graph's
+    /// copy is always within this distance of it). Like a relinearisation threshold in
+    /// incremental smoothing: most re-estimates of a triplet with one more view are
+    /// unchanged to 10⁻⁴. 0: every re-estimate is handed on. In `[0, 0.5]`.
+    pub repropagate_tolerance: f64,
     /// Landmarks at most in the local graph that answers one [`super::QualMap::query`] of a
     /// triplet outside the kept graph (its three landmarks and those on the shortest
     /// co-visibility paths between them).
@@ -172,6 +179,7 @@ impl Default for QualMapParams {
             neighbours: 16,
             incremental: true,
             repropagate_hops: 3,
+            repropagate_tolerance: 0.01,
             query_landmarks: 12,
             prediction: Prediction::Fused,
             propagation: Propagation::Greedy,
@@ -199,6 +207,14 @@ impl QualMapParams {
         }
         if !(2..=64).contains(&self.neighbours) {
             return Err(QmapError::param("qualmap.neighbours", "must be in 2..=64"));
+        }
+        if !(self.repropagate_tolerance.is_finite()
+            && (0.0..=0.5).contains(&self.repropagate_tolerance))
+        {
+            return Err(QmapError::param(
+                "qualmap.repropagate_tolerance",
+                format!("{} is not in [0, 0.5]", self.repropagate_tolerance),
+            ));
         }
         if self.repropagate_hops > 16 {
             return Err(QmapError::param(

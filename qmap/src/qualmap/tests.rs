@@ -211,6 +211,7 @@ fn the_local_graph_keeps_fewer_triplets_than_the_dense_one_and_answers_the_rest(
 fn incremental_propagation_over_the_whole_graph_equals_a_full_pass() {
     let params = QualMapParams {
         repropagate_hops: 16,
+        repropagate_tolerance: 0.0,
         ..QualMapParams::default()
     };
     let lms: Vec<(u32, [f64; 2])> = (1..=9)
@@ -247,6 +248,66 @@ fn incremental_propagation_over_the_whole_graph_equals_a_full_pass() {
 }
 
 #[test]
+fn a_reestimate_within_the_tolerance_is_not_handed_to_the_graph() {
+    // Noisy azimuths, so that most triplets are re-estimated with each new view.
+    let lms: Vec<(u32, [f64; 2])> = (1..=9)
+        .map(|i| (i, [1.5 * i as f64, if i % 2 == 0 { 1.0 } else { -1.2 }]))
+        .collect();
+    let tol = 0.05;
+    let mut lazy = QualMap::new(
+        QualMapParams {
+            repropagate_tolerance: tol,
+            ..QualMapParams::default()
+        },
+        3,
+    )
+    .unwrap();
+    let mut exact = QualMap::new(
+        QualMapParams {
+            repropagate_tolerance: 0.0,
+            ..QualMapParams::default()
+        },
+        3,
+    )
+    .unwrap();
+    let mut held_back = 0;
+    for k in 0..54 {
+        let x = 0.25 * k as f64;
+        let pose = [x, 0.1 * (k as f64 * 0.7).sin(), 0.05 * (k as f64).cos()];
+        let seen: Vec<(u32, [f64; 2])> = lms
+            .iter()
+            .copied()
+            .filter(|(_, p)| (p[0] - pose[0]).hypot(p[1] - pose[1]) <= 4.0)
+            .collect();
+        let mut az = azimuths(pose, &seen);
+        for (i, a) in az.values_mut().enumerate() {
+            *a += 0.02 * ((k as f64) * 1.3 + i as f64 * 2.1).sin();
+        }
+        for m in [&mut lazy, &mut exact] {
+            m.add_keyframe(pose, &az).unwrap();
+            if k % 9 == 8 {
+                m.propagate(&PropMethod::Greedy).unwrap();
+            }
+        }
+        if k % 9 == 8 {
+            // The graph's copy is always within the tolerance of the map's answer; with
+            // 0 it is the answer itself.
+            for (id, d) in lazy.observed() {
+                let g = lazy.graph().estimate(*id).unwrap().unwrap();
+                assert!(g.total_variation(d) <= tol, "{id:?}");
+                held_back += usize::from(g != d);
+            }
+            for (id, d) in exact.observed() {
+                assert_eq!(exact.graph().estimate(*id).unwrap().unwrap(), d, "{id:?}");
+            }
+        }
+    }
+    assert!(held_back > 0, "no re-estimate was held back");
+    // Both answer with the same observed estimates.
+    assert_eq!(lazy.observed(), exact.observed());
+}
+
+#[test]
 fn neighbourhood_parameters_are_checked() {
     for p in [
         QualMapParams {
@@ -259,6 +320,14 @@ fn neighbourhood_parameters_are_checked() {
         },
         QualMapParams {
             repropagate_hops: 17,
+            ..QualMapParams::default()
+        },
+        QualMapParams {
+            repropagate_tolerance: 0.6,
+            ..QualMapParams::default()
+        },
+        QualMapParams {
+            repropagate_tolerance: f64::NAN,
             ..QualMapParams::default()
         },
     ] {
