@@ -342,14 +342,58 @@ fn dedup_candidates(cands: &[Candidate], visible: &[Vec<u32>], distance: f64) ->
     keep
 }
 
-/// One planning decision over a context and a PRM (grown/validated lazily in place).
-/// O(C·T_v·S) for C candidates, plus the PRM search. The parameters are checked first
-/// ([`NbvParams::validate`]).
+/// One planning decision over a context and a PRM (grown/validated lazily in place):
+/// [`prepare`] then [`score`]. O(C·T_v·S) for C candidates, plus the PRM search. The
+/// parameters are checked first ([`NbvParams::validate`]).
 pub fn decide(
     ctx: &PlanContext<'_>,
     prm: &mut Prm,
     params: &NbvParams,
 ) -> Result<Decision, PlannerError> {
+    let prepared = prepare(ctx, prm, params)?;
+    score(ctx, prepared, params)
+}
+
+/// The geometric half of a decision ([`prepare`]): the reachable candidates that survive
+/// the dedup, with the landmarks each would see, and the roadmap costs from the robot.
+/// It reads the belief, the obstacles, the frontiers and the recorded view positions,
+/// never an ISC, so it may be computed while the qualitative map propagates.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    /// Candidates to score, each with the landmark ids in view (ascending).
+    work: Vec<(Candidate, Vec<u32>)>,
+    /// Roadmap costs from the robot (paths to the best candidates).
+    cost_map: topo_graph::prm::CostMap,
+    /// Candidates generated (valid).
+    candidates: usize,
+    /// Of those, reachable on the PRM.
+    reachable: usize,
+    /// Wall time spent (ms).
+    elapsed_ms: f64,
+}
+
+impl Prepared {
+    /// Candidates left to score.
+    pub fn len(&self) -> usize {
+        self.work.len()
+    }
+
+    /// Whether no candidate is left to score.
+    pub fn is_empty(&self) -> bool {
+        self.work.is_empty()
+    }
+}
+
+/// The first half of [`decide`]: generate the candidates ([`generate`]), price them on
+/// the roadmap (growing it when it reaches too few), keep the `max_candidates` cheapest
+/// landmark views, find the landmarks each would see and drop near-duplicates. Reads
+/// `ctx.map` only for its recorded view positions. Errors as [`decide`] does when nothing
+/// is generated or reachable. O(C·(L + PRM join)) for C candidates and L landmarks.
+pub fn prepare(
+    ctx: &PlanContext<'_>,
+    prm: &mut Prm,
+    params: &NbvParams,
+) -> Result<Prepared, PlannerError> {
     let t0 = Instant::now();
     params.validate()?;
     let checker =
@@ -414,13 +458,6 @@ pub fn decide(
             "{n_generated} candidates generated, none reachable on the PRM"
         )));
     }
-    let gauss = belief_landmarks(ctx.belief);
-    let lm_cov: BTreeMap<u32, Matrix2<f64>> = ctx
-        .belief
-        .landmark_ids()
-        .into_iter()
-        .filter_map(|id| ctx.belief.landmark(id).map(|(_, c)| (id, c)))
-        .collect();
     let sensor = ctx.belief.params().sensor;
     let visible: Vec<Vec<u32>> = cands
         .par_iter()
@@ -436,12 +473,50 @@ pub fn decide(
         })
         .collect();
     let keep = dedup_candidates(&cands, &visible, params.dedup_distance);
-    let work: Vec<(&Candidate, Vec<u32>)> = cands
+    let work: Vec<(Candidate, Vec<u32>)> = cands
         .iter()
         .zip(visible)
         .zip(keep)
-        .filter_map(|((c, v), k)| k.then_some((c, v)))
+        .filter_map(|((c, v), k)| k.then_some((*c, v)))
         .collect();
+    Ok(Prepared {
+        work,
+        cost_map,
+        candidates: n_generated,
+        reachable: cands.len(),
+        elapsed_ms: t0.elapsed().as_secs_f64() * 1e3,
+    })
+}
+
+/// The second half of [`decide`]: score the [`prepare`]d candidates with the map's ISCs
+/// (stage A for all, stage B for the `gain.rescore_top` best), evaluate the collision risk
+/// of the `collision_top` best and pick the best one with a roadmap path. `ctx` must be the
+/// context the candidates were prepared with, its map's ISCs now up to date.
+/// O(C·T_v·S + collision_top·path).
+pub fn score(
+    ctx: &PlanContext<'_>,
+    prepared: Prepared,
+    params: &NbvParams,
+) -> Result<Decision, PlannerError> {
+    let t0 = Instant::now();
+    params.validate()?;
+    let Prepared {
+        work,
+        cost_map,
+        candidates: n_generated,
+        reachable,
+        elapsed_ms: prep_ms,
+    } = prepared;
+    let checker =
+        DiscChecker::new(ctx.obstacles, params.robot_radius).map_err(PlannerError::from)?;
+    let gauss = belief_landmarks(ctx.belief);
+    let lm_cov: BTreeMap<u32, Matrix2<f64>> = ctx
+        .belief
+        .landmark_ids()
+        .into_iter()
+        .filter_map(|id| ctx.belief.landmark(id).map(|(_, c)| (id, c)))
+        .collect();
+    let sensor = ctx.belief.params().sensor;
     let gctx = GainContext::new(&gauss, ctx.map, &params.gain, sensor.max_range);
     let requests: Vec<([f64; 2], &[u32])> = work
         .iter()
@@ -533,9 +608,9 @@ pub fn decide(
         path,
         ranked,
         candidates: n_generated,
-        reachable: cands.len(),
+        reachable,
         triplets: ctx.map.records.len(),
-        elapsed_ms: t0.elapsed().as_secs_f64() * 1e3,
+        elapsed_ms: prep_ms + t0.elapsed().as_secs_f64() * 1e3,
     })
 }
 

@@ -311,6 +311,40 @@ impl Policy for Ahead {
     }
 }
 
+/// A policy that forwards only [`Policy::decide`] (its `prepare` is the trait's no-op),
+/// so the wrapped nbv policy computes its candidates inside the decision.
+struct DecideOnly(Box<dyn Policy>);
+
+impl Policy for DecideOnly {
+    fn name(&self) -> &str {
+        self.0.name()
+    }
+    fn decide(&mut self, ctx: &mut DecisionContext<'_>) -> Result<Outcome, planner::PlannerError> {
+        self.0.decide(ctx)
+    }
+}
+
+#[test]
+fn preparing_beside_the_propagation_drives_the_same_run() {
+    let start = Pose2::new(1.5, 3.0, 0.0);
+    let params = ExplorerParams::default();
+    let mut runs = Vec::new();
+    for prepared in [true, false] {
+        let policy = PolicyKind::Nbv.build(&params);
+        let policy: Box<dyn Policy> = if prepared {
+            policy
+        } else {
+            Box::new(DecideOnly(policy))
+        };
+        let mut robot = Robot::new(start);
+        let mut ex = Explorer::new(setup(start), params.clone(), policy, 5).unwrap();
+        let (stop, decisions, _) = drive(&mut ex, &mut robot, 1500);
+        runs.push((stop, decisions, robot.truth, ex.landmarks_seen().clone()));
+    }
+    assert!(runs[0].1 >= 3, "{runs:?}");
+    assert_eq!(runs[0], runs[1]);
+}
+
 #[test]
 fn a_policy_from_outside_the_crate_and_host_requests() {
     let start = Pose2::new(1.5, 3.0, 0.0);

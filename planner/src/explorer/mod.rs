@@ -74,7 +74,7 @@ pub use params::{ExplorerParams, ExplorerSetup, MAX_CYCLE_MOTION, RobotModel, Se
 
 pub use policy::{
     DecisionContext, FrontierGoal, FrontierGoals, FrontierPolicy, GoalKind, LazyReach, NbvPolicy,
-    Outcome, Plan, Policy, PolicyKind, RandomPolicy,
+    Outcome, Plan, Policy, PolicyKind, PrepareContext, RandomPolicy,
 };
 pub use safety::{motion_unsafe, remaining_path};
 
@@ -910,7 +910,6 @@ impl Explorer {
         }
         self.decision_odometer = self.odometer;
         let t0 = Instant::now();
-        self.qualmap.propagate_in_loop(&self.belief)?;
         let known = self.known_obstacles()?;
         let plan_radius = self.plan_radius();
         let r = self.setup.robot.radius;
@@ -946,6 +945,35 @@ impl Explorer {
             }
         }
         self.changed.clear();
+        // The qualitative map propagates while the policy prepares what does not read it
+        // (the nbv policy's candidate views); the result is the same as one after the
+        // other.
+        {
+            let keyframes = self.qualmap.keyframes().to_vec();
+            let prm = self
+                .prm
+                .as_mut()
+                .ok_or_else(|| PlannerError::invalid("prm", "roadmap missing"))?;
+            let mut pctx = PrepareContext {
+                pose: here,
+                belief: &self.belief,
+                keyframes: &keyframes,
+                coverage: &self.coverage,
+                obstacles: &known,
+                checker: &checker,
+                prm,
+                memory: &self.memory,
+                bounds: self.setup.bounds,
+                params: &self.params,
+            };
+            let (qualmap, belief, policy) = (&mut self.qualmap, &self.belief, &mut self.policy);
+            let (propagated, prepared) = rayon::join(
+                || qualmap.propagate_in_loop(belief),
+                || policy.prepare(&mut pctx),
+            );
+            propagated?;
+            prepared?;
+        }
         let cylinders = self.cylinders();
         let reach_radius = self.params.reach_radius(r);
         // Computed on first use only: the nbv policy needs it just for its frontier

@@ -38,7 +38,7 @@ use crate::candidates::Frontier as PlannerFrontier;
 use crate::error::PlannerError;
 use crate::gain::TripletMap;
 use crate::geom::Pose2;
-use crate::nbv::{NbvParams, PlanContext, decide};
+use crate::nbv::{NbvParams, PlanContext, Prepared, decide, prepare, score};
 use qmap::qualmap::QualMap;
 
 use super::{ExplorerParams, GoalMemory, RobotModel, SensorModel, StopReason};
@@ -129,6 +129,32 @@ pub struct DecisionContext<'a> {
     pub bounds: [f64; 4],
     /// The policy's random stream.
     pub rng: &'a mut ChaCha8Rng,
+    /// The core's parameters.
+    pub params: &'a ExplorerParams,
+}
+
+/// What a policy may read before the qualitative map is propagated for a decision
+/// ([`Policy::prepare`]): a [`DecisionContext`] without the map, the reachability and the
+/// random stream, with the keyframes (pose and landmarks seen) instead.
+pub struct PrepareContext<'a> {
+    /// Pose estimate.
+    pub pose: Pose2,
+    /// The EKF belief.
+    pub belief: &'a Belief,
+    /// Every keyframe so far, as [`QualMap::keyframes`] gives them.
+    pub keyframes: &'a [([f64; 3], Vec<u32>)],
+    /// Coverage grid of the scans.
+    pub coverage: &'a CoverageGrid,
+    /// Known obstacles (surfaces and estimated landmark cylinders).
+    pub obstacles: &'a ObstacleSet,
+    /// Validity checker of the planning disc among `obstacles` (the decision's own).
+    pub checker: &'a DiscChecker<'a>,
+    /// The persistent roadmap.
+    pub prm: &'a mut Prm,
+    /// Failed and reached goals.
+    pub memory: &'a GoalMemory,
+    /// The map frame's extent `[xmin, ymin, xmax, ymax]`.
+    pub bounds: [f64; 4],
     /// The core's parameters.
     pub params: &'a ExplorerParams,
 }
@@ -270,6 +296,17 @@ pub trait Policy: Send {
     /// # Errors
     /// A [`PlannerError`] for a fault (not for "nothing to do", which is a stop reason).
     fn decide(&mut self, ctx: &mut DecisionContext<'_>) -> Result<Outcome, PlannerError>;
+
+    /// Work for the coming [`Policy::decide`] that does not read the qualitative map; the
+    /// core runs it beside the map's propagation, then calls `decide` for the same
+    /// decision (same pose, obstacles, checker and roadmap). The default does nothing.
+    ///
+    /// # Errors
+    /// A [`PlannerError`] for a fault; the core then does not decide.
+    fn prepare(&mut self, ctx: &mut PrepareContext<'_>) -> Result<(), PlannerError> {
+        let _ = ctx;
+        Ok(())
+    }
 }
 
 /// Which built-in policy drives the exploration.
@@ -401,6 +438,51 @@ pub struct NbvPolicy {
     pub min_gain: f64,
     map: TripletMap,
     keyframes_seen: usize,
+    /// Candidates prepared beside the propagation for the next decision.
+    prepared: Option<PreparedViews>,
+}
+
+/// The nbv policy's share of [`Policy::prepare`]: the frontiers and candidates of one
+/// decision, with the pose and keyframe count they were made for.
+#[derive(Debug, Clone)]
+struct PreparedViews {
+    pose: Pose2,
+    keyframes: usize,
+    frontiers: Vec<PlannerFrontier>,
+    candidates: Result<Prepared, PlannerError>,
+}
+
+/// The frontier clusters as the planner takes them: each at its free cell nearest the
+/// centroid that is not near a failed goal and that the planning disc can occupy, sized
+/// cells × cell size. `O(F · c log c)` for F clusters of c cells.
+fn planner_frontiers(
+    coverage: &CoverageGrid,
+    memory: &GoalMemory,
+    checker: &DiscChecker<'_>,
+    params: &ExplorerParams,
+) -> Vec<PlannerFrontier> {
+    let cell = params.coverage_cell;
+    coverage
+        .frontiers(params.frontier_min_cells.max(1))
+        .into_iter()
+        .filter_map(|f| {
+            let mut cells = f.cells.clone();
+            cells.sort_by(|a, b| {
+                let da = (a[0] - f.centroid[0]).powi(2) + (a[1] - f.centroid[1]).powi(2);
+                let db = (b[0] - f.centroid[0]).powi(2) + (b[1] - f.centroid[1]).powi(2);
+                da.total_cmp(&db)
+            });
+            cells
+                .into_iter()
+                .find(|c| {
+                    !memory.is_failed(*c, params.failed_goal_radius, 1) && checker.is_valid(pt(*c))
+                })
+                .map(|c| PlannerFrontier {
+                    position: c,
+                    size: f.cells.len() as f64 * cell,
+                })
+        })
+        .collect()
 }
 
 impl NbvPolicy {
@@ -411,47 +493,50 @@ impl NbvPolicy {
             min_gain: params.nbv_min_gain,
             map: TripletMap::new(params.qualmap.min_baseline),
             keyframes_seen: 0,
+            prepared: None,
         }
     }
 
-    fn viewpoint(&mut self, ctx: &mut DecisionContext<'_>) -> Result<Option<Plan>, PlannerError> {
-        let keys = ctx.qualmap.keyframes();
+    /// Record the view positions of the keyframes not seen yet.
+    fn record_views(&mut self, keys: &[([f64; 3], Vec<u32>)]) {
         for (pose, seen) in &keys[self.keyframes_seen.min(keys.len())..] {
             self.map.record_view([pose[0], pose[1]], seen);
         }
         self.keyframes_seen = keys.len();
+    }
+
+    /// The planner's parameters for a decision with this checker.
+    fn plan_params(&self, checker: &DiscChecker<'_>) -> NbvParams {
+        let mut params = self.params.clone();
+        params.robot_radius = checker.radius();
+        // Every scored candidate: when the best-scoring ones (often close by) carry no
+        // gain, the pick below falls through to the best-scoring one that does.
+        params.report_top = usize::MAX;
+        params
+    }
+
+    fn viewpoint(&mut self, ctx: &mut DecisionContext<'_>) -> Result<Option<Plan>, PlannerError> {
+        self.record_views(ctx.qualmap.keyframes());
         for (id, d) in ctx.qualmap.observed() {
             self.map.set_isc(*id, d.isc())?;
         }
         for (id, d) in ctx.qualmap.composed() {
             self.map.set_isc(*id, d.isc())?;
         }
-        let cell = ctx.params.coverage_cell;
-        let frontiers: Vec<PlannerFrontier> = ctx
-            .coverage
-            .frontiers(ctx.params.frontier_min_cells.max(1))
-            .into_iter()
-            .filter_map(|f| {
-                let mut cells = f.cells.clone();
-                cells.sort_by(|a, b| {
-                    let da = (a[0] - f.centroid[0]).powi(2) + (a[1] - f.centroid[1]).powi(2);
-                    let db = (b[0] - f.centroid[0]).powi(2) + (b[1] - f.centroid[1]).powi(2);
-                    da.total_cmp(&db)
-                });
-                cells
-                    .into_iter()
-                    .find(|c| !ctx.near_failed(*c) && ctx.checker.is_valid(pt(*c)))
-                    .map(|c| PlannerFrontier {
-                        position: c,
-                        size: f.cells.len() as f64 * cell,
-                    })
-            })
-            .collect();
-        let mut params = self.params.clone();
-        params.robot_radius = ctx.checker.radius();
-        // Every scored candidate: when the best-scoring ones (often close by) carry no
-        // gain, the pick below falls through to the best-scoring one that does.
-        params.report_top = usize::MAX;
+        // The candidates prepared beside the propagation, when they were made for this
+        // decision (else computed here: the result is the same).
+        let prepared = self
+            .prepared
+            .take()
+            .filter(|p| p.pose == ctx.pose && p.keyframes == self.keyframes_seen);
+        let (frontiers, candidates) = match prepared {
+            Some(p) => (p.frontiers, Some(p.candidates)),
+            None => (
+                planner_frontiers(ctx.coverage, ctx.memory, ctx.checker, ctx.params),
+                None,
+            ),
+        };
+        let params = self.plan_params(ctx.checker);
         let pc = PlanContext {
             belief: ctx.belief,
             map: &self.map,
@@ -459,7 +544,11 @@ impl NbvPolicy {
             frontiers: &frontiers,
             bounds: ctx.bounds,
         };
-        let d = match decide(&pc, ctx.prm, &params) {
+        let decided = match candidates {
+            Some(c) => c.and_then(|c| score(&pc, c, &params)),
+            None => decide(&pc, ctx.prm, &params),
+        };
+        let d = match decided {
             Ok(d) => d,
             // Nothing to score, or the roadmap cannot take the robot's start this time
             // (the frontier fallback plans on the clearance grid instead).
@@ -504,5 +593,29 @@ impl Policy for NbvPolicy {
             return Ok(Outcome::Goal(plan));
         }
         Ok(ctx.nearest_frontier())
+    }
+
+    /// Records the new keyframes' views, then takes the frontiers and generates, prices
+    /// and dedups the candidate views ([`crate::nbv::prepare`]): all of a decision but
+    /// the scoring, which needs the propagated map.
+    fn prepare(&mut self, ctx: &mut PrepareContext<'_>) -> Result<(), PlannerError> {
+        self.record_views(ctx.keyframes);
+        let frontiers = planner_frontiers(ctx.coverage, ctx.memory, ctx.checker, ctx.params);
+        let params = self.plan_params(ctx.checker);
+        let pc = PlanContext {
+            belief: ctx.belief,
+            map: &self.map,
+            obstacles: ctx.obstacles,
+            frontiers: &frontiers,
+            bounds: ctx.bounds,
+        };
+        let candidates = prepare(&pc, ctx.prm, &params);
+        self.prepared = Some(PreparedViews {
+            pose: ctx.pose,
+            keyframes: self.keyframes_seen,
+            frontiers,
+            candidates,
+        });
+        Ok(())
     }
 }
