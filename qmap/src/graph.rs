@@ -411,18 +411,24 @@ impl TripletGraph {
     /// triplets of one composition factor or permutation link), seeds included; unknown
     /// seeds are skipped. Sorted. `O(visited · degree)`.
     pub fn neighbourhood(&self, seeds: &[TripletId], hops: usize) -> Vec<TripletId> {
-        let mut seen: HashSet<NodeIndex> = HashSet::new();
-        let mut frontier: Vec<NodeIndex> = seeds
-            .iter()
-            .filter_map(|id| self.index.get(id).copied())
-            .filter(|n| seen.insert(*n))
-            .collect();
+        // Visited marks by node index (triplet and factor nodes share the index space).
+        let mut seen = vec![false; self.graph.node_count()];
+        let mut visited: Vec<NodeIndex> = Vec::new();
+        let mut frontier: Vec<NodeIndex> = Vec::new();
+        for id in seeds {
+            if let Some(&n) = self.index.get(id)
+                && !std::mem::replace(&mut seen[n.index()], true)
+            {
+                frontier.push(n);
+            }
+        }
+        visited.extend_from_slice(&frontier);
         for _ in 0..hops {
             let mut next = Vec::new();
             for &n in &frontier {
                 for f in self.graph.neighbors(n) {
                     for m in self.graph.neighbors(f) {
-                        if seen.insert(m) {
+                        if !std::mem::replace(&mut seen[m.index()], true) {
                             next.push(m);
                         }
                     }
@@ -431,9 +437,10 @@ impl TripletGraph {
             if next.is_empty() {
                 break;
             }
+            visited.extend_from_slice(&next);
             frontier = next;
         }
-        let mut out: Vec<TripletId> = seen.into_iter().map(|n| self.triplet(n).0).collect();
+        let mut out: Vec<TripletId> = visited.into_iter().map(|n| self.triplet(n).0).collect();
         out.sort_unstable();
         out
     }

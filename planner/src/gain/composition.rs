@@ -75,10 +75,10 @@ pub(super) fn tri_pairs(t: Tri) -> [([usize; 2], usize); 3] {
 /// ones sharing a pair (the sparse form of [`composition_levels`], on sorted indices): for
 /// each pair (b, w) and each two known triplets {a, b, w}, {d, b, w} on it, the targets
 /// {a, b, d} and {a, w, d} get `(1 − α²)·(l₁ + l₂)/2`; each target keeps its best, known
-/// triplets are left out. O(Σ_pairs m_p²).
+/// triplets are left out. `pairs` is the pair index of the known triplets (level > 0):
+/// for each pair, the third landmarks and levels, sorted by the third. O(Σ_pairs m_p²).
 pub(super) fn sparse_composition_levels(
     pairs: &FxHashMap<[usize; 2], Vec<(usize, f64)>>,
-    levels: &FxHashMap<Tri, f64>,
     alpha: f64,
 ) -> FxHashMap<Tri, f64> {
     use rayon::prelude::*;
@@ -92,17 +92,29 @@ pub(super) fn sparse_composition_levels(
             *e = v;
         }
     };
+    // A target {a, b, d} is known exactly when d is a third of the pair {a, b}: for each
+    // source a, the thirds of {a, b} and {a, w} are walked beside the ascending d.
+    let empty: Vec<(usize, f64)> = Vec::new();
+    let thirds = |x: usize, y: usize| pairs.get(&[x.min(y), x.max(y)]).unwrap_or(&empty);
     lists
         .par_iter()
         .fold(FxHashMap::default, |mut out, &(&[b, w], list)| {
             for (x, &(a, l1)) in list.iter().enumerate() {
+                let (on_ab, on_aw) = (thirds(a, b), thirds(a, w));
+                let (mut i, mut j) = (0usize, 0usize);
                 for &(d, l2) in &list[x + 1..] {
+                    while i < on_ab.len() && on_ab[i].0 < d {
+                        i += 1;
+                    }
+                    while j < on_aw.len() && on_aw[j].0 < d {
+                        j += 1;
+                    }
                     let v = f * (l1 + l2) / 2.0;
-                    for target in [sort3(a, b, d), sort3(a, w, d)] {
-                        if levels.get(&target).is_some_and(|l| *l > 0.0) {
-                            continue;
-                        }
-                        keep_max(&mut out, target, v);
+                    if !(i < on_ab.len() && on_ab[i].0 == d) {
+                        keep_max(&mut out, sort3(a, b, d), v);
+                    }
+                    if !(j < on_aw.len() && on_aw[j].0 == d) {
+                        keep_max(&mut out, sort3(a, w, d), v);
                     }
                 }
             }

@@ -11,7 +11,7 @@ use crate::error::PlannerError;
 use crate::geom::dist;
 use rustc_hash::FxHashMap;
 use std::collections::BTreeMap;
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, RwLock};
 
 /// Per-decision precomputation shared by all candidates: landmark samples from the belief
 /// (common random numbers), the present and composed ISC levels of the known triplets and
@@ -35,7 +35,7 @@ pub struct GainContext<'a> {
     /// Present surrogate ISC per triplet and its landmarks' information sums per outer
     /// draw, computed on first use (a pure function of the triplet, so the cache does not
     /// change any result; a candidate's view then adds one rank-one term per landmark).
-    pre: Mutex<FxHashMap<Tri, Arc<PreSurrogate>>>,
+    pre: RwLock<FxHashMap<Tri, Arc<PreSurrogate>>>,
     /// Record of each recorded triplet.
     pub(super) rec: FxHashMap<Tri, &'a TripletRecord>,
     /// Known triplets (level > 0) by each of their three landmark pairs: the third
@@ -97,7 +97,7 @@ impl<'a> GainContext<'a> {
             outer,
             levels: FxHashMap::default(),
             composed: FxHashMap::default(),
-            pre: Mutex::new(FxHashMap::default()),
+            pre: RwLock::new(FxHashMap::default()),
             rec: FxHashMap::default(),
             pairs: FxHashMap::default(),
             view_grid: FxHashMap::default(),
@@ -142,7 +142,7 @@ impl<'a> GainContext<'a> {
             list.sort_by_key(|e| e.0);
         }
         ctx.pairs = pairs;
-        ctx.composed = sparse_composition_levels(&ctx.pairs, &ctx.levels, params.alpha);
+        ctx.composed = sparse_composition_levels(&ctx.pairs, params.alpha);
         if ctx.spacing > 0.0 {
             for (_, r) in &recorded {
                 for v in &r.views {
@@ -228,9 +228,18 @@ impl<'a> GainContext<'a> {
 
     /// The present surrogate of a sorted triplet (cached): ISC and information sums.
     fn pre_surrogate(&self, t: Tri) -> Arc<PreSurrogate> {
-        if let Some(v) = self.pre.lock().ok().and_then(|m| m.get(&t).cloned()) {
+        if let Some(v) = self.pre.read().ok().and_then(|m| m.get(&t).cloned()) {
             return v;
         }
+        let v = Arc::new(self.compute_pre_surrogate(t));
+        if let Ok(mut m) = self.pre.write() {
+            m.insert(t, Arc::clone(&v));
+        }
+        v
+    }
+
+    /// The present surrogate of a sorted triplet from its recorded views. O(S_o·S_i).
+    fn compute_pre_surrogate(&self, t: Tri) -> PreSurrogate {
         let empty: Vec<[f64; 2]> = Vec::new();
         let views = self.rec.get(&t).map(|r| &r.views).unwrap_or(&empty);
         let ns = self.bank.outer.len();
@@ -246,14 +255,10 @@ impl<'a> GainContext<'a> {
             acc += surrogate_from_information(pos, m, self.params, &self.bank);
             info.push(m);
         }
-        let v = Arc::new(PreSurrogate {
+        PreSurrogate {
             isc: acc / ns as f64,
             info,
-        });
-        if let Ok(mut m) = self.pre.lock() {
-            m.insert(t, Arc::clone(&v));
         }
-        v
     }
 
     /// Surrogate ISC of a sorted triplet `ix` with its recorded views (summed in `pre`)
@@ -323,19 +328,14 @@ impl<'a> GainContext<'a> {
         Ok(self.posterior_idx(self.key_index(key)?, q))
     }
 
-    /// Stage-A (present ISC, expected posterior ISC) of the triplets among `visible` (ids;
-    /// unknown ids ignored) that a view from `q` can change, with the number of triplets
-    /// in view. Left out: triplets with a recorded view closer than the map's spacing to
-    /// `q` (a view there adds nothing; not counted), triplets whose present level is
-    /// saturated (no gain; counted), and beyond [`GainParams::scored_triplets`] the better
-    /// known ones (the lowest present levels are kept, ties by key; counted). The kept
-    /// ones come in key order. O(T_v·(V + log T_v) + M·S_o·S_i) for T_v triplets in view
-    /// and M scored.
-    pub(super) fn visible_posteriors(
-        &self,
-        q: [f64; 2],
-        visible: &[u32],
-    ) -> (usize, Vec<SeenTriplet>) {
+    /// The triplets among `visible` (ids; unknown ids ignored) that a view from `q` can
+    /// change, with the number of triplets in view. Left out: triplets with a recorded view
+    /// closer than the map's spacing to `q` (a view there adds nothing; not counted),
+    /// triplets whose present level is saturated (no gain; counted), and beyond
+    /// [`GainParams::scored_triplets`] the better known ones (the lowest present levels are
+    /// kept, ties by key; counted). The kept ones come in key order.
+    /// O(T_v·V + M·log M) for T_v triplets in view, V recorded views near `q` and M kept.
+    pub(super) fn visible_open(&self, q: [f64; 2], visible: &[u32]) -> (usize, Vec<Tri>) {
         let mut vi: Vec<usize> = visible
             .iter()
             .filter_map(|id| self.index.get(id).copied())
@@ -369,13 +369,65 @@ impl<'a> GainContext<'a> {
         }
         let cap = self.params.scored_triplets;
         if cap > 0 && open.len() > cap {
-            open.sort_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+            // The `cap` least known (a total order: level, then key), then in key order.
+            let by_level = |x: &(f64, Tri), y: &(f64, Tri)| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1));
+            open.select_nth_unstable_by(cap - 1, by_level);
             open.truncate(cap);
-            open.sort_unstable_by_key(|x| x.1);
         }
-        let out = open
-            .into_iter()
-            .map(|(_, t)| {
+        let mut out: Vec<Tri> = open.into_iter().map(|(_, t)| t).collect();
+        out.sort_unstable();
+        (in_view, out)
+    }
+
+    /// Compute and cache, in parallel, the present surrogates of those of `tris` (sorted
+    /// triplets) that a posterior will need and the cache lacks: the same values
+    /// [`GainContext::posterior_idx`] would compute on first use, computed once each and
+    /// without taking the cache's lock per triplet. O(U·S_o·S_i) for U new triplets.
+    pub(super) fn prefill<'t>(&self, tris: impl Iterator<Item = &'t Tri>) {
+        use rayon::prelude::*;
+        let mut need: Vec<Tri> = {
+            let Ok(cache) = self.pre.read() else {
+                return;
+            };
+            tris.copied()
+                .filter(|t| {
+                    let host = self.rec.get(t).and_then(|r| r.isc);
+                    !host.is_some_and(|h| h >= self.saturation) && !cache.contains_key(t)
+                })
+                .collect()
+        };
+        need.sort_unstable();
+        need.dedup();
+        if need.is_empty() {
+            return;
+        }
+        let made: Vec<(Tri, Arc<PreSurrogate>)> = need
+            .par_iter()
+            .map(|&t| (t, Arc::new(self.compute_pre_surrogate(t))))
+            .collect();
+        if let Ok(mut cache) = self.pre.write() {
+            cache.extend(made);
+        }
+    }
+
+    /// Stage-A (present ISC, expected posterior ISC) of the triplets among `visible` (ids;
+    /// unknown ids ignored) that a view from `q` can change ([`GainContext::visible_open`]),
+    /// with the number of triplets in view. The kept ones come in key order.
+    /// O(T_v·(V + log T_v) + M·S_o·S_i) for T_v triplets in view and M scored.
+    pub(super) fn visible_posteriors(
+        &self,
+        q: [f64; 2],
+        visible: &[u32],
+    ) -> (usize, Vec<SeenTriplet>) {
+        let (in_view, open) = self.visible_open(q, visible);
+        (in_view, self.posteriors(q, &open))
+    }
+
+    /// The stage-A posteriors of the sorted triplets `open` for a view from `q`.
+    /// O(M·S_o·S_i) for M triplets.
+    fn posteriors(&self, q: [f64; 2], open: &[Tri]) -> Vec<SeenTriplet> {
+        open.iter()
+            .map(|&t| {
                 let (present, post) = self.posterior_idx(t, q);
                 SeenTriplet {
                     t,
@@ -384,8 +436,7 @@ impl<'a> GainContext<'a> {
                     post,
                 }
             })
-            .collect();
-        (in_view, out)
+            .collect()
     }
 
     /// Gain terms of a viewpoint `q` that sees `visible` (ids, ascending): the exploit term
@@ -403,10 +454,16 @@ impl<'a> GainContext<'a> {
     /// scored and o open targets per pair.
     pub fn gain_batch(&self, candidates: &[([f64; 2], &[u32])]) -> Vec<GainTerms> {
         use rayon::prelude::*;
+        let views: Vec<(usize, Vec<Tri>)> = candidates
+            .par_iter()
+            .map(|(q, visible)| self.visible_open(*q, visible))
+            .collect();
+        self.prefill(views.iter().flat_map(|(_, open)| open.iter()));
         let stage_a: Vec<(GainTerms, Vec<(Tri, f64)>)> = candidates
             .par_iter()
-            .map(|(q, visible)| {
-                let (in_view, seen) = self.visible_posteriors(*q, visible);
+            .zip(views)
+            .map(|((q, _), (in_view, open))| {
+                let seen = self.posteriors(*q, &open);
                 let mut terms = GainTerms {
                     triplets_seen: in_view,
                     ..GainTerms::default()
@@ -441,6 +498,30 @@ impl<'a> GainContext<'a> {
             return 0.0;
         }
         let changed_level: FxHashMap<Tri, f64> = changed.iter().copied().collect();
+        // The landmarks of the changed triplets: a triplet with a landmark outside them is
+        // not changed, which spares most look-ups in `changed_level`.
+        let mut in_changed = vec![false; self.ids.len()];
+        for &(t, _) in &changed {
+            for l in t {
+                if let Some(x) = in_changed.get_mut(l) {
+                    *x = true;
+                }
+            }
+        }
+        let is_changed = |t: &Tri| {
+            t.iter()
+                .all(|&l| in_changed.get(l).copied().unwrap_or(false))
+                && changed_level.contains_key(t)
+        };
+        let changed_at = |t: &Tri| {
+            if t.iter()
+                .all(|&l| in_changed.get(l).copied().unwrap_or(false))
+            {
+                changed_level.get(t).copied()
+            } else {
+                None
+            }
+        };
         // The changed triplets that were not known, by pair (the known ones are in the
         // pair index already).
         let mut fresh: FxHashMap<[usize; 2], Vec<(usize, f64)>> = FxHashMap::default();
@@ -467,13 +548,10 @@ impl<'a> GainContext<'a> {
                 // changed), from the open-target lists (the others reach only known
                 // targets, which gain nothing), and the changed ones that were not known.
                 for o in open.get(&([b, w], a)).map(Vec::as_slice).unwrap_or(&[]) {
-                    let l2 = changed_level
-                        .get(&sort3(b, w, o.d))
-                        .copied()
-                        .unwrap_or(o.level);
+                    let l2 = changed_at(&sort3(b, w, o.d)).unwrap_or(o.level);
                     let v = f * (l1 + l2) / 2.0;
                     for &(target, now) in o.targets.iter().flatten() {
-                        if v > now && !changed_level.contains_key(&target) {
+                        if v > now && !is_changed(&target) {
                             raise(target, v);
                         }
                     }
@@ -483,11 +561,10 @@ impl<'a> GainContext<'a> {
                     if d == a {
                         continue;
                     }
-                    let l2 = changed_level.get(&sort3(b, w, d)).copied().unwrap_or(l_old);
+                    let l2 = changed_at(&sort3(b, w, d)).unwrap_or(l_old);
                     let v = f * (l1 + l2) / 2.0;
                     for target in [sort3(a, b, d), sort3(a, w, d)] {
-                        if self.levels.contains_key(&target) || changed_level.contains_key(&target)
-                        {
+                        if self.levels.contains_key(&target) || is_changed(&target) {
                             continue;
                         }
                         let now = self.composed.get(&target).copied().unwrap_or(0.0);

@@ -36,7 +36,10 @@ fn sparse_composition_levels_equal_the_dense_reference() {
                 pairs.entry(p).or_default().push((third, v));
             }
         }
-        let sparse = sparse_composition_levels(&pairs, &levels, 0.5);
+        for list in pairs.values_mut() {
+            list.sort_by_key(|e| e.0);
+        }
+        let sparse = sparse_composition_levels(&pairs, 0.5);
         assert_eq!(sparse.len(), dense.len());
         for (k, v) in &dense {
             let s = sparse[&sort3(ix(k[0]), ix(k[1]), ix(k[2]))];
