@@ -83,8 +83,9 @@ pub(super) fn sparse_composition_levels(
 ) -> FxHashMap<Tri, f64> {
     use rayon::prelude::*;
     let f = 1.0 - alpha * alpha;
-    // Per pair in parallel, each worker keeping its best per target, merged by maximum
-    // (the result does not depend on the split).
+    // The pairs in one chunk per worker, of about equal work (m_p² each); each chunk keeps
+    // its best per target, and the chunks are merged by maximum (the result does not
+    // depend on the split).
     let lists: Vec<_> = pairs.iter().collect();
     let keep_max = |out: &mut FxHashMap<Tri, f64>, target: Tri, v: f64| {
         let e = out.entry(target).or_insert(0.0);
@@ -92,41 +93,61 @@ pub(super) fn sparse_composition_levels(
             *e = v;
         }
     };
+    let work: Vec<usize> = lists.iter().map(|(_, l)| l.len() * l.len()).collect();
+    let total: usize = work.iter().sum();
+    let chunks = rayon::current_num_threads().max(1);
+    let mut bounds = vec![0usize];
+    let mut acc = 0usize;
+    for (i, w) in work.iter().enumerate() {
+        acc += w;
+        if acc * chunks >= total * bounds.len() && bounds.len() < chunks {
+            bounds.push(i + 1);
+        }
+    }
+    bounds.push(lists.len());
     // A target {a, b, d} is known exactly when d is a third of the pair {a, b}: for each
     // source a, the thirds of {a, b} and {a, w} are walked beside the ascending d.
     let empty: Vec<(usize, f64)> = Vec::new();
     let thirds = |x: usize, y: usize| pairs.get(&[x.min(y), x.max(y)]).unwrap_or(&empty);
-    lists
+    let parts: Vec<FxHashMap<Tri, f64>> = bounds
+        .windows(2)
+        .collect::<Vec<_>>()
         .par_iter()
-        .fold(FxHashMap::default, |mut out, &(&[b, w], list)| {
-            for (x, &(a, l1)) in list.iter().enumerate() {
-                let (on_ab, on_aw) = (thirds(a, b), thirds(a, w));
-                let (mut i, mut j) = (0usize, 0usize);
-                for &(d, l2) in &list[x + 1..] {
-                    while i < on_ab.len() && on_ab[i].0 < d {
-                        i += 1;
-                    }
-                    while j < on_aw.len() && on_aw[j].0 < d {
-                        j += 1;
-                    }
-                    let v = f * (l1 + l2) / 2.0;
-                    if !(i < on_ab.len() && on_ab[i].0 == d) {
-                        keep_max(&mut out, sort3(a, b, d), v);
-                    }
-                    if !(j < on_aw.len() && on_aw[j].0 == d) {
-                        keep_max(&mut out, sort3(a, w, d), v);
+        .map(|r| {
+            let mut out: FxHashMap<Tri, f64> = FxHashMap::default();
+            for &(&[b, w], list) in &lists[r[0]..r[1]] {
+                for (x, &(a, l1)) in list.iter().enumerate() {
+                    let (on_ab, on_aw) = (thirds(a, b), thirds(a, w));
+                    let (mut i, mut j) = (0usize, 0usize);
+                    for &(d, l2) in &list[x + 1..] {
+                        while i < on_ab.len() && on_ab[i].0 < d {
+                            i += 1;
+                        }
+                        while j < on_aw.len() && on_aw[j].0 < d {
+                            j += 1;
+                        }
+                        let v = f * (l1 + l2) / 2.0;
+                        if !(i < on_ab.len() && on_ab[i].0 == d) {
+                            keep_max(&mut out, sort3(a, b, d), v);
+                        }
+                        if !(j < on_aw.len() && on_aw[j].0 == d) {
+                            keep_max(&mut out, sort3(a, w, d), v);
+                        }
                     }
                 }
             }
             out
         })
-        .reduce(FxHashMap::default, |mut x, mut y| {
-            if x.len() < y.len() {
-                std::mem::swap(&mut x, &mut y);
-            }
-            for (t, v) in y {
-                keep_max(&mut x, t, v);
-            }
-            x
-        })
+        .collect();
+    let mut parts = parts.into_iter();
+    let mut out = parts.next().unwrap_or_default();
+    for mut y in parts {
+        if out.len() < y.len() {
+            std::mem::swap(&mut out, &mut y);
+        }
+        for (t, v) in y {
+            keep_max(&mut out, t, v);
+        }
+    }
+    out
 }

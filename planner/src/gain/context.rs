@@ -144,9 +144,13 @@ impl<'a> GainContext<'a> {
         ctx.pairs = pairs;
         ctx.composed = sparse_composition_levels(&ctx.pairs, params.alpha);
         if ctx.spacing > 0.0 {
+            // Each distinct position once (the triplets seen from one keyframe share it).
+            let mut distinct: rustc_hash::FxHashSet<[u64; 2]> = rustc_hash::FxHashSet::default();
             for (_, r) in &recorded {
                 for v in &r.views {
-                    ctx.view_grid.entry(ctx.cell(*v)).or_default().push(*v);
+                    if distinct.insert([v[0].to_bits(), v[1].to_bits()]) {
+                        ctx.view_grid.entry(ctx.cell(*v)).or_default().push(*v);
+                    }
                 }
             }
         }
