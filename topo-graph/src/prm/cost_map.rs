@@ -4,7 +4,7 @@ use crate::collision::{Point, ValidityChecker};
 use crate::path::Path;
 
 use super::PrmParams;
-use super::grid::cmp_pair;
+use super::grid::{Grid, cmp_pair};
 use super::shortcut::smooth_path;
 
 /// Single-source shortest roadmap distances from one start; see [`Prm::cost_map`](super::Prm::cost_map).
@@ -15,6 +15,8 @@ pub struct CostMap {
     pub(super) positions: Vec<Point>,
     pub(super) dist: Vec<f64>,
     pub(super) pred: Vec<u32>,
+    /// The reachable nodes (finite `dist`) by grid cell.
+    pub(super) grid: Grid,
     pub(super) params: PrmParams,
 }
 
@@ -24,27 +26,19 @@ impl CostMap {
         self.start
     }
 
-    /// Best joined node for `goal`: among its `join_candidates` nearest reachable nodes,
-    /// the visible one minimising `dist + |goal − node|`. `O(n)` selection + checks.
+    /// Best joined node for `goal`: among its `join_candidates` nearest reachable nodes
+    /// (ties by index), the visible one minimising `dist + |goal − node|`. `O(k)` expected
+    /// for the grid query plus the checks.
     fn best_join<C: ValidityChecker + ?Sized>(
         &self,
         checker: &C,
         goal: Point,
     ) -> Option<(f64, u32)> {
-        let mut near: Vec<(f64, u32)> = self
-            .positions
-            .iter()
-            .enumerate()
-            .filter(|(i, _)| self.dist[*i].is_finite())
-            .map(|(i, p)| ((p - goal).norm(), i as u32))
-            .collect();
-        let k = self.params.join_candidates.min(near.len());
-        if k == 0 {
+        let k = self.params.join_candidates;
+        let pos = |i: u32| self.positions[i as usize];
+        let near = self.grid.knn(goal, k, &pos, None);
+        if near.is_empty() {
             return None;
-        }
-        if k < near.len() {
-            near.select_nth_unstable_by(k - 1, cmp_pair);
-            near.truncate(k);
         }
         let mut scored: Vec<(f64, u32)> = near
             .into_iter()

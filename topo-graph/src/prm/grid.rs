@@ -21,6 +21,7 @@ pub(super) struct Grid {
 }
 
 impl Grid {
+    /// An empty grid over `region` for about `expected` points.
     pub(super) fn new(region: [f64; 4], expected: usize) -> Self {
         let [x0, y0, x1, y1] = region;
         let area = (x1 - x0) * (y1 - y0);
@@ -37,6 +38,11 @@ impl Grid {
             ny,
             cells: vec![Vec::new(); nx * ny],
         }
+    }
+
+    /// The rectangle `[x0, y0, x1, y1]` the grid covers.
+    pub(super) fn region(&self) -> [f64; 4] {
+        [self.x0, self.y0, self.x1, self.y1]
     }
 
     pub(super) fn coords(&self, p: Point) -> (usize, usize) {
@@ -115,7 +121,9 @@ impl Grid {
                     }
                 }
             }
-            if best.len() == k && best[k - 1].0 <= ring as f64 * self.cell {
+            // Every id in a cell beyond this ring is at least `ring · cell` away: stop when
+            // the k-th is nearer (strictly, so that a tie there is still broken by id).
+            if best.len() == k && best[k - 1].0 < ring as f64 * self.cell {
                 break;
             }
         }

@@ -601,11 +601,20 @@ impl Prm {
         for i in self.graph.node_indices() {
             positions[i.index()] = self.graph[i];
         }
+        // The reachable nodes, indexed for the goals' nearest-node queries.
+        let reachable = dist.iter().filter(|d| d.is_finite()).count();
+        let mut grid = Grid::new(self.grid.region(), reachable);
+        for (i, d) in dist.iter().enumerate() {
+            if d.is_finite() {
+                grid.insert(i as u32, positions[i]);
+            }
+        }
         Ok(CostMap {
             start,
             positions,
             dist,
             pred,
+            grid,
             params: self.params.clone(),
         })
     }
