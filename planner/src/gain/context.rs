@@ -290,13 +290,24 @@ impl<'a> GainContext<'a> {
     /// without its surrogate. O(S_o·S_i) once the triplet's information is cached.
     pub(super) fn posterior_idx(&self, ix: [usize; 3], q: [f64; 2]) -> (f64, f64) {
         let t = sort3(ix[0], ix[1], ix[2]);
+        self.posterior_with(t, q, |t| self.pre_surrogate(t))
+    }
+
+    /// [`GainContext::posterior_idx`] of a sorted triplet, its present surrogate from
+    /// `pre` (called only when the host's ISC is not saturated).
+    fn posterior_with<P: std::ops::Deref<Target = PreSurrogate>>(
+        &self,
+        t: Tri,
+        q: [f64; 2],
+        pre: impl FnOnce(Tri) -> P,
+    ) -> (f64, f64) {
         let host = self.rec.get(&t).and_then(|r| r.isc);
         if let Some(h) = host
             && h >= self.saturation
         {
             return (h, h);
         }
-        let pre = self.pre_surrogate(t);
+        let pre = pre(t);
         let s_pre = pre.isc;
         let present = host.unwrap_or(s_pre);
         if present >= self.saturation {
@@ -430,9 +441,18 @@ impl<'a> GainContext<'a> {
     /// The stage-A posteriors of the sorted triplets `open` for a view from `q`.
     /// O(M·S_o·S_i) for M triplets.
     fn posteriors(&self, q: [f64; 2], open: &[Tri]) -> Vec<SeenTriplet> {
+        // One read of the cache for the whole list (after `prefill` every surrogate needed
+        // is in it; one that is not is computed here, as `pre_surrogate` would).
+        let cache = self.pre.read().ok();
         open.iter()
             .map(|&t| {
-                let (present, post) = self.posterior_idx(t, q);
+                let (present, post) = match cache.as_ref() {
+                    Some(c) => self.posterior_with(t, q, |t| match c.get(&t) {
+                        Some(p) => PreRef::Cached(p),
+                        None => PreRef::Owned(self.compute_pre_surrogate(t)),
+                    }),
+                    None => self.posterior_idx(t, q),
+                };
                 SeenTriplet {
                     t,
                     ix: t,
@@ -617,6 +637,22 @@ pub(super) struct OpenSource {
     d: usize,
     level: f64,
     targets: [Option<(Tri, f64)>; 2],
+}
+
+/// A present surrogate borrowed from the cache or computed for one use.
+enum PreRef<'p> {
+    Cached(&'p Arc<PreSurrogate>),
+    Owned(PreSurrogate),
+}
+
+impl std::ops::Deref for PreRef<'_> {
+    type Target = PreSurrogate;
+    fn deref(&self) -> &PreSurrogate {
+        match self {
+            PreRef::Cached(p) => p,
+            PreRef::Owned(p) => p,
+        }
+    }
 }
 
 /// The cached present surrogate of one triplet: its ISC, and per outer draw the three
