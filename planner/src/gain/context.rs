@@ -558,11 +558,13 @@ impl<'a> GainContext<'a> {
         }
         let f = 1.0 - self.params.alpha * self.params.alpha;
         // The best new level of every raised target.
-        let mut raised: FxHashMap<Tri, f64> = FxHashMap::default();
-        let mut raise = |target: Tri, v: f64| {
-            let e = raised.entry(target).or_insert(v);
-            if v > *e {
-                *e = v;
+        // The best new level of every raised target and its present composition level,
+        // keyed by the packed target (`pack_tri`: the same order, cheaper to hash and sort).
+        let mut raised: FxHashMap<u128, (f64, f64)> = FxHashMap::default();
+        let mut raise = |target: Tri, v: f64, now: f64| {
+            let e = raised.entry(pack_tri(target)).or_insert((v, now));
+            if v > e.0 {
+                e.0 = v;
             }
         };
         changed.sort_by_key(|c| c.0);
@@ -576,7 +578,7 @@ impl<'a> GainContext<'a> {
                     let v = f * (l1 + l2) / 2.0;
                     for &(target, now) in o.targets.iter().flatten() {
                         if v > now && !is_changed(&target) {
-                            raise(target, v);
+                            raise(target, v, now);
                         }
                     }
                 }
@@ -593,21 +595,24 @@ impl<'a> GainContext<'a> {
                         }
                         let now = self.composed.get(&target).copied().unwrap_or(0.0);
                         if v > now {
-                            raise(target, v);
+                            raise(target, v, now);
                         }
                     }
                 }
             }
         }
         // Summed in target order, so that the result does not depend on the map's order.
-        let mut raised: Vec<(Tri, f64)> = raised.into_iter().collect();
+        let mut raised: Vec<(u128, (f64, f64))> = raised.into_iter().collect();
         raised.sort_unstable_by_key(|x| x.0);
-        let inc: f64 = raised
-            .iter()
-            .map(|(t, v)| v - self.composed.get(t).copied().unwrap_or(0.0))
-            .sum();
+        let inc: f64 = raised.iter().map(|(_, (v, now))| v - now).sum();
         self.params.composition_weight * inc
     }
+}
+
+/// A sorted triplet packed into one integer, 42 bits per index, so that the integers
+/// order as the triplets do (lexicographically) for indices below 2⁴².
+fn pack_tri(t: Tri) -> u128 {
+    ((t[0] as u128) << 84) | ((t[1] as u128) << 42) | t[2] as u128
 }
 
 /// One triplet in view of a candidate, with its stage-A posterior.
