@@ -21,6 +21,16 @@
 //! * C on the slice is Gaussian with mean Ĉ + η̂_C and covariance the C block of
 //!   H⁻¹ − H⁻¹t tᵀH⁻¹/(tᵀH⁻¹t).
 //!
+//! The chain holds every A/B azimuth and heading at its measured value, so x*(α) can lie
+//! far from the mode of its slice: with nearly collinear A and B (a narrow camera sees
+//! them a few degrees apart), views close together or a heading noise of several
+//! degrees, one Gauss–Newton step from x* predicts a decrease of χ² by hundreds of units
+//! and lands anywhere. So the step is iterated (`laplace_iterations`, damped: a step is
+//! taken only if it lowers |r|², else halved, at most three times) until the predicted
+//! decrease is below 0.01, and the Laplace approximation is taken at that slice mode
+//! (the linearised step above from the last iterate). The residuals are then those of
+//! every measurement, not only the C bearings the chain leaves free.
+//!
 //! Every chain cell gets mass p(x* + η̂)·e^(−χ²⊥/2)·|t|·det(H⊥)^(−½)·Δα, with p the scene
 //! prior of [`super::FastParams::scene_box`] (cameras and C uniform in a box of unknown
 //! pose and scale), and contributes `c_samples` draws from its C Gaussian. The α
@@ -29,15 +39,18 @@
 //! across it. A small ridge δ·I (`laplace_ridge`) keeps H invertible on degenerate
 //! geometry. The tangent t is exact: P₁ moves along its locus, every next pose follows
 //! from the linearised heading and A/B azimuth equations (a 3 × 3 solve per view), C
-//! follows its least-squares fit.
+//! follows its least-squares fit. A chain with a soft step (the motion ray misses the next
+//! locus and continues to its tangent point) gets its tangent by central differences of
+//! the chain instead: the intersection formula is singular where the ray touches the
+//! locus, and near there it can give such cells a spuriously large factor |t|.
 //!
-//! Complexity: O(H·(m·25 + k³)) for H cells (the Jacobian has at most 5 entries per
-//! row), plus O(H·c_samples).
+//! Complexity: O(H·(1 + I)·(m·25 + k³)) for H cells and I iterations taken (the Jacobian
+//! has at most 5 entries per row), plus O(H·c_samples).
 
 // `!(x > 0.0)` is used on purpose: it is also true for NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-use super::chain::Draw;
+use super::chain::{Draw, chain};
 use super::locus::*;
 use super::{Core, Estimate, wrap_angle};
 use crate::edc::{NUM_STATES, classify_frame};
@@ -72,6 +85,10 @@ struct Slicer {
     sol: [Vec<f64>; 2],
     /// The unknowns shifted by the slice's Gauss–Newton step.
     xs: Vec<f64>,
+    /// A trial iterate.
+    xt: Vec<f64>,
+    /// The constrained Gauss–Newton step.
+    eta: Vec<f64>,
 }
 
 /// One cell's slice: log mass per unit α (without the prior) and the Cholesky factor
@@ -187,36 +204,28 @@ impl Slicer {
             t: vec![0.0; k],
             sol: [vec![0.0; k], vec![0.0; k]],
             xs: vec![0.0; k],
+            xt: vec![0.0; k],
+            eta: vec![0.0; k],
         }
     }
 
-    /// Whitened residuals and sparse Jacobian rows of the joint model at the chain point
-    /// `x` of `poses`. The chain satisfies every A/B azimuth and every exact heading step
-    /// by construction, so only the C bearings and the soft heading steps
-    /// ([`Pose::pen`] ≠ 0) have a residual to evaluate. O(m).
-    fn jacobian(
-        &mut self,
-        x: &[f64],
-        poses: &[Pose],
-        meas: &[Meas],
-        sa: f64,
-        sh: f64,
-    ) -> Option<()> {
+    /// Whitened residuals and sparse Jacobian rows of the joint model at any point `x`
+    /// of the unknowns: every A/B/C azimuth (σφ) and every heading (σψ). On a chain
+    /// point the A/B azimuths and the exact heading steps have a zero residual; away from
+    /// it (the slice's Gauss–Newton iterates) they do not. Returns |r|². O(m).
+    fn jacobian(&mut self, x: &[f64], meas: &[Meas], sa: f64, sh: f64) -> Option<f64> {
         let n = meas.len();
         let ci = 3 * n;
         let c = [x[ci], x[ci + 1]];
         self.rows.clear();
-        // ∂atan2(X − P)/∂P
-        let dbear = |p: [f64; 2], t: [f64; 2]| {
-            let (dx, dy) = (t[0] - p[0], t[1] - p[1]);
-            let r2 = dx * dx + dy * dy;
-            (r2 > 1e-24).then(|| [dy / r2, -dx / r2])
-        };
+        let mut r2 = 0.0;
         for (i, m) in meas.iter().enumerate() {
             let p = [x[3 * i], x[3 * i + 1]];
             let th = x[3 * i + 2];
-            for tg in [[0.0, 0.0], [0.0, 1.0]] {
-                let dp = dbear(p, tg)?;
+            for (tg, z) in [([0.0, 0.0], m.a), ([0.0, 1.0], m.b)] {
+                let (b, dp) = bearing(p, tg)?;
+                let res = wrap_angle(z - b + th) / sa;
+                r2 += res * res;
                 let e = [
                     (3 * i, -dp[0] / sa),
                     (3 * i + 1, -dp[1] / sa),
@@ -224,9 +233,11 @@ impl Slicer {
                     (0, 0.0),
                     (0, 0.0),
                 ];
-                self.rows.push((e, 3, 0.0));
+                self.rows.push((e, 3, res));
             }
             let (b, dp) = bearing(p, c)?;
+            let res = wrap_angle(m.c - b + th) / sa;
+            r2 += res * res;
             let e = [
                 (3 * i, -dp[0] / sa),
                 (3 * i + 1, -dp[1] / sa),
@@ -234,15 +245,12 @@ impl Slicer {
                 (ci, dp[0] / sa),
                 (ci + 1, dp[1] / sa),
             ];
-            self.rows.push((e, 5, wrap_angle(m.c - b + th) / sa));
+            self.rows.push((e, 5, res));
             if i + 1 < n {
                 let q = [x[3 * i + 3], x[3 * i + 4]];
-                let (res, dp) = if poses[i + 1].pen != 0.0 {
-                    let (b, dp) = bearing(p, q)?;
-                    (wrap_angle(m.psi - b + th) / sh, dp)
-                } else {
-                    (0.0, dbear(p, q)?)
-                };
+                let (b, dp) = bearing(p, q)?;
+                let res = wrap_angle(m.psi - b + th) / sh;
+                r2 += res * res;
                 let e = [
                     (3 * i, -dp[0] / sh),
                     (3 * i + 1, -dp[1] / sh),
@@ -253,7 +261,7 @@ impl Slicer {
                 self.rows.push((e, 5, res));
             }
         }
-        Some(())
+        r2.is_finite().then_some(r2)
     }
 
     /// Solve L Lᵀ v = rhs in place with the Cholesky factor (row-major lower triangle)
@@ -274,23 +282,14 @@ impl Slicer {
         }
     }
 
-    /// The slice at `x` with tangent `self.t` (see the module docs). O(m·25 + k³).
-    fn slice(
-        &mut self,
-        x: &[f64],
-        poses: &[Pose],
-        meas: &[Meas],
-        sa: f64,
-        sh: f64,
-        ridge: f64,
-    ) -> Option<Slice> {
+    /// H = JᵀJ, g = Jᵀr from the rows of [`Slicer::jacobian`], the Cholesky factor of
+    /// H + ridge·I in `h`, and the solves H⁻¹g, H⁻¹n (n = `self.t`) in `self.sol`;
+    /// returns ln det. O(m·25 + k³).
+    fn linearise(&mut self, ridge: f64) -> Option<f64> {
         let k = self.k;
-        self.jacobian(x, poses, meas, sa, sh)?;
         self.h.iter_mut().for_each(|v| *v = 0.0);
         self.g.iter_mut().for_each(|v| *v = 0.0);
-        let mut r2 = 0.0;
         for (e, len, r) in &self.rows {
-            r2 += r * r;
             for a in 0..*len {
                 let (ca, va) = e[a];
                 self.g[ca] += va * r;
@@ -301,21 +300,106 @@ impl Slicer {
                 }
             }
         }
-        let ci = k - 2;
         let [a, b] = &mut self.sol;
         a.copy_from_slice(&self.g);
         b.copy_from_slice(&self.t);
         // Cholesky (lower triangle, in place) and the two solves; specialised for three
         // views (k = 11: fixed-size rows the compiler unrolls)
-        let logdet = if k == 11 {
-            factor_solve_fixed::<11>(&mut self.h, ridge, a, b)?
+        if k == 11 {
+            factor_solve_fixed::<11>(&mut self.h, ridge, a, b)
         } else {
             let ld = cholesky(&mut self.h, k, ridge)?;
             Slicer::solve(&self.h, k, a);
             Slicer::solve(&self.h, k, b);
-            ld
+            Some(ld)
+        }
+    }
+
+    /// The constrained Gauss–Newton step η = H⁻¹n·(nᵀH⁻¹g)/(nᵀH⁻¹n) − H⁻¹g into `step`
+    /// (after [`Slicer::linearise`]); returns (nᵀH⁻¹n, gᵀη). O(k).
+    fn step(&mut self) -> Option<(f64, f64)> {
+        let dot = |p: &[f64], q: &[f64]| p.iter().zip(q).map(|(x, y)| x * y).sum::<f64>();
+        let [a, b] = &self.sol;
+        let s = dot(&self.t, b);
+        if !(s > 0.0 && s.is_finite()) {
+            return None;
+        }
+        let ta = dot(&self.t, a) / s;
+        let mut gde = 0.0;
+        for j in 0..self.k {
+            let eta = b[j] * ta - a[j];
+            gde += self.g[j] * eta;
+            self.eta[j] = eta;
+        }
+        gde.is_finite().then_some((s, gde))
+    }
+
+    /// The slice through the chain point `x` orthogonal to the chain tangent t =
+    /// `self.t` (see the module docs): up to `iterations` damped Gauss–Newton steps on
+    /// the slice toward its mode (each accepted only if it lowers |r|², else halved up to
+    /// three times; stopped once the predicted decrease of |r|² is below 0.01), then the
+    /// Laplace approximation at the last iterate, with the linearised step from there
+    /// (`iterations` = 0: at the chain point itself). O((1 + iterations)·(m·25 + k³)).
+    #[allow(clippy::too_many_arguments)]
+    fn slice(
+        &mut self,
+        x: &[f64],
+        meas: &[Meas],
+        sa: f64,
+        sh: f64,
+        ridge: f64,
+        iterations: usize,
+    ) -> Option<Slice> {
+        let k = self.k;
+        let ci = k - 2;
+        self.xs.copy_from_slice(x);
+        let mut r2 = {
+            let xs = std::mem::take(&mut self.xs);
+            let r = self.jacobian(&xs, meas, sa, sh);
+            self.xs = xs;
+            r?
         };
+        let mut logdet = self.linearise(ridge)?;
+        let (mut s, mut gde) = self.step()?;
+        for _ in 0..iterations {
+            // predicted decrease −gᵀη below 0.01 (χ² units): converged
+            if !(-gde > 0.01) {
+                break;
+            }
+            let mut lam = 1.0;
+            let mut accepted = false;
+            for _ in 0..4 {
+                for j in 0..k {
+                    self.xt[j] = self.xs[j] + lam * self.eta[j];
+                }
+                let xt = std::mem::take(&mut self.xt);
+                let r = self.jacobian(&xt, meas, sa, sh);
+                self.xt = xt;
+                if let Some(rn) = r
+                    && rn < r2
+                {
+                    r2 = rn;
+                    std::mem::swap(&mut self.xs, &mut self.xt);
+                    accepted = true;
+                    break;
+                }
+                lam *= 0.5;
+            }
+            if !accepted {
+                // restore the rows of the current iterate
+                let xs = std::mem::take(&mut self.xs);
+                let r = self.jacobian(&xs, meas, sa, sh);
+                self.xs = xs;
+                r?;
+                logdet = self.linearise(ridge)?;
+                (s, gde) = self.step()?;
+                break;
+            }
+            logdet = self.linearise(ridge)?;
+            (s, gde) = self.step()?;
+        }
         let h = &self.h;
+        let b = &self.sol[1];
         // C is ordered last, so its block of H⁻¹ is (L_CC L_CCᵀ)⁻¹ (the inverse Schur
         // complement) with L_CC the factor's last 2 × 2 block
         let (p, q, r) = (
@@ -326,22 +410,11 @@ impl Slicer {
         let (m00, m01, m11) = (p * p, p * q, q * q + r * r);
         let det = m00 * m11 - m01 * m01;
         let (y00, y01, y11) = (m11 / det, -m01 / det, m00 / det);
-        let dot = |p: &[f64], q: &[f64]| p.iter().zip(q).map(|(x, y)| x * y).sum::<f64>();
-        let s = dot(&self.t, b);
-        if !(s > 0.0 && s.is_finite()) {
-            return None;
-        }
-        let ta = dot(&self.t, a) / s;
-        let xs = &mut self.xs;
-        xs.copy_from_slice(x);
-        let mut gde = 0.0;
-        for j in 0..k {
-            let eta = b[j] * ta - a[j];
-            gde += self.g[j] * eta;
-            xs[j] += eta;
-        }
         let chi2 = (r2 + gde).max(0.0);
-        let t2 = dot(&self.t, &self.t);
+        for (x, e) in self.xs.iter_mut().zip(&self.eta) {
+            *x += e;
+        }
+        let t2 = self.t.iter().map(|v| v * v).sum::<f64>();
         let logd = -0.5 * chi2 + t2.ln() - 0.5 * (logdet + s.ln());
         let s00 = y00 - b[ci] * b[ci] / s;
         let s01 = y01 - b[ci] * b[ci + 1] / s;
@@ -349,10 +422,52 @@ impl Slicer {
         let l11 = s00.max(0.0).sqrt();
         let l21 = if l11 > 0.0 { s01 / l11 } else { 0.0 };
         let l22 = (s11 - l21 * l21).max(0.0).sqrt();
-        (logd.is_finite() && xs.iter().all(|v| v.is_finite())).then_some(Slice {
+        (logd.is_finite() && self.xs.iter().all(|v| v.is_finite())).then_some(Slice {
             logd,
             chol: [l11, l21, l22],
         })
+    }
+
+    /// The chain's tangent dx/dα into `self.t` by central differences of the chain
+    /// (re-chained at u ± 10⁻⁵·`width`, C refitted): for chains with a soft step, whose
+    /// tangent point moves with the previous pose in a way [`Slicer::tangent`]'s
+    /// intersection formula does not describe. `alen` is the length of the α interval.
+    /// `None` when either chain does not exist. O(n).
+    #[allow(clippy::too_many_arguments)]
+    fn difference_tangent(
+        &mut self,
+        meas: &[Meas],
+        u: f64,
+        width: f64,
+        branch: u64,
+        geo: &Geo,
+        alen: f64,
+        buf: &mut Vec<Pose>,
+    ) -> Option<()> {
+        let k = self.k;
+        let du = 1e-5 * width;
+        let scale = 1.0 / (2.0 * du * alen);
+        for (sg, first) in [(1.0, true), (-1.0, false)] {
+            if !chain(meas, u + sg * du, branch, geo, buf) {
+                return None;
+            }
+            let c = fit_c(buf, meas, geo, 1.0).c;
+            let mut put = |j: usize, v: f64| {
+                if first {
+                    self.xt[j] = v;
+                } else {
+                    self.t[j] = (self.xt[j] - v) * scale;
+                }
+            };
+            for (q, p) in buf.iter().enumerate() {
+                put(3 * q, p.p[0]);
+                put(3 * q + 1, p.p[1]);
+                put(3 * q + 2, p.th);
+            }
+            put(k - 2, c[0]);
+            put(k - 1, c[1]);
+        }
+        self.t.iter().all(|v| v.is_finite()).then_some(())
     }
 
     /// The unknowns of a chain hypothesis into `x`, and the chain's tangent dx/dα into
@@ -451,7 +566,8 @@ impl Core {
     /// The fast method's estimate from the third view on (see the module docs). `draws`
     /// holds the single chain of the measured values. Errors only when no cell has a
     /// finite mass (the caller then uses the chain's own weights).
-    /// O(H·(m·25 + k³) + H·c_samples) for H cells.
+    /// O(H·(1 + I)·(m·25 + k³) + H·c_samples) for H cells and at most I =
+    /// `laplace_iterations` slice steps each.
     pub(super) fn laplace_estimate(
         &self,
         draws: &[Draw],
@@ -473,6 +589,7 @@ impl Core {
         let mut pts: Vec<[f64; 2]> = Vec::with_capacity(n + 1);
         // (log mass, cell index, C mean, C Cholesky)
         let mut cells: Vec<(f64, usize, [f64; 2], [f64; 3])> = Vec::with_capacity(d.hyps.len());
+        let mut buf: Vec<Pose> = Vec::with_capacity(n);
         for (i, h) in d.hyps.iter().enumerate() {
             let poses = &d.poses[i * n..(i + 1) * n];
             if sl
@@ -481,7 +598,19 @@ impl Core {
             {
                 continue;
             }
-            let Some(s) = sl.slice(&x, poses, meas, sa, sh, fp.laplace_ridge) else {
+            // A soft step (the tangent point of a locus the motion ray misses) moves with
+            // the chain at a finite rate, but the tangent formula assumes an exact
+            // intersection and is singular where the ray touches the locus: the tangent
+            // of such a chain by central differences instead.
+            if poses.iter().any(|q| q.pen != 0.0)
+                && sl
+                    .difference_tangent(meas, h.u, h.width, h.branch, &geo, alen, &mut buf)
+                    .is_none()
+            {
+                continue;
+            }
+            let Some(s) = sl.slice(&x, meas, sa, sh, fp.laplace_ridge, fp.laplace_iterations)
+            else {
                 continue;
             };
             pts.clear();
@@ -524,5 +653,140 @@ impl Core {
             }
         }
         Estimate::from_weights(&w, &cams, count, "cell")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{EstimatorParams, Method, Noise, simulate_views};
+    use super::*;
+    use rand::SeedableRng;
+
+    /// Every cell's slice after [`Slicer::slice`]: the predicted decrease −gᵀη of |r|²
+    /// of the last linearisation's step, for `iterations` Gauss–Newton steps.
+    fn predicted_decreases(core: &Core, iterations: usize) -> Vec<f64> {
+        let d = &core.draws[0];
+        let n = d.meas.len();
+        let geo = core.geo();
+        let (sa, sh) = (core.sig_az(), core.sig_hd());
+        let alen = d.alpha_len(geo.min_gamma);
+        let mut sl = Slicer::new(n);
+        let mut x = vec![0.0; 3 * n + 2];
+        let mut buf = Vec::new();
+        let mut out = Vec::new();
+        for (i, h) in d.hyps.iter().enumerate() {
+            let poses = &d.poses[i * n..(i + 1) * n];
+            if sl
+                .tangent(&mut x, poses, &h.fit, &d.meas, h.u, geo.min_gamma)
+                .is_none()
+            {
+                continue;
+            }
+            if poses.iter().any(|q| q.pen != 0.0)
+                && sl
+                    .difference_tangent(&d.meas, h.u, h.width, h.branch, &geo, alen, &mut buf)
+                    .is_none()
+            {
+                continue;
+            }
+            if sl.slice(&x, &d.meas, sa, sh, 0.01, iterations).is_some() {
+                let gde: f64 = sl.g.iter().zip(&sl.eta).map(|(a, b)| a * b).sum();
+                out.push(-gde);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn slice_iterations_reach_the_slice_mode() {
+        // narrow geometry: three views 1 m apart, landmarks 3–5 m ahead, large heading
+        // noise (the chain of measured values lies far from the slice's mode)
+        let (a, b, c) = ([4.0, 0.3], [5.0, 1.2], [3.5, -0.8]);
+        let poses = [[0.0, 0.0, 0.1], [0.9, 0.3, 0.0], [1.8, 0.1, -0.1]];
+        let noise = Noise::from_deg(1.5, 8.0);
+        let (mut worst0, mut worst) = (0.0f64, 0.0f64);
+        let mut cells = 0;
+        for seed in 0..6 {
+            let mut rng = ChaCha8Rng::seed_from_u64(seed);
+            let views = simulate_views(a, b, c, &poses, noise, &mut rng).unwrap();
+            let mut core = Core::new(Method::Fast, noise, EstimatorParams::default(), seed, 1.0);
+            if views.iter().any(|v| core.add_view(*v).is_err()) {
+                continue;
+            }
+            let p0 = predicted_decreases(&core, 0);
+            let p = predicted_decreases(&core, 50);
+            cells += p.len();
+            worst0 = p0.iter().copied().fold(worst0, f64::max);
+            // a converged slice: the last step predicts (almost) no further decrease
+            let unconverged = p.iter().filter(|&&v| v > 0.01).count();
+            assert!(unconverged * 5 <= p.len(), "{unconverged} of {}", p.len());
+            worst = p.iter().copied().fold(worst, f64::max);
+        }
+        assert!(cells > 50, "{cells}");
+        // at the chain points themselves the slice is far from its mode (hundreds of χ²
+        // units to gain)
+        assert!(worst0 > 100.0, "{worst0}");
+        assert!(worst < 0.1 * worst0, "{worst} vs {worst0}");
+    }
+
+    #[test]
+    fn difference_tangent_matches_the_intersection_tangent_on_exact_steps() {
+        let (a, b, c) = ([0.0, 0.0], [2.0, 0.0], [0.7, 0.5]);
+        let poses = [[1.0, -3.0, 1.5], [3.0, -2.0, 2.0], [4.0, 1.0, 3.0]];
+        let noise = Noise::from_deg(1.0, 2.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let views = simulate_views(a, b, c, &poses, noise, &mut rng).unwrap();
+        let mut core = Core::new(Method::Fast, noise, EstimatorParams::default(), 1, 1.0);
+        for v in &views {
+            core.add_view(*v).unwrap();
+        }
+        let d = &core.draws[0];
+        let n = d.meas.len();
+        let geo = core.geo();
+        let alen = d.alpha_len(geo.min_gamma);
+        let mut sl = Slicer::new(n);
+        let mut x = vec![0.0; 3 * n + 2];
+        let mut buf = Vec::new();
+        let mut checked = 0;
+        for (i, h) in d.hyps.iter().enumerate() {
+            let poses = &d.poses[i * n..(i + 1) * n];
+            if poses.iter().any(|q| q.pen != 0.0) || h.fit.ray {
+                continue;
+            }
+            if sl
+                .tangent(&mut x, poses, &h.fit, &d.meas, h.u, geo.min_gamma)
+                .is_none()
+            {
+                continue;
+            }
+            let t = sl.t.clone();
+            if sl
+                .difference_tangent(&d.meas, h.u, h.width, h.branch, &geo, alen, &mut buf)
+                .is_none()
+            {
+                continue;
+            }
+            let norm = t.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let err = t
+                .iter()
+                .zip(&sl.t)
+                .map(|(p, q)| (p - q).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            // C's analytic tangent is that of the last reweighting step only
+            let err_poses = t[..3 * n]
+                .iter()
+                .zip(&sl.t[..3 * n])
+                .map(|(p, q)| (p - q).powi(2))
+                .sum::<f64>()
+                .sqrt();
+            assert!(
+                err_poses < 1e-3 * norm.max(1.0),
+                "{err_poses} vs |t| {norm}"
+            );
+            assert!(err.is_finite());
+            checked += 1;
+        }
+        assert!(checked > 10, "{checked}");
     }
 }

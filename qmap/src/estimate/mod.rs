@@ -110,10 +110,12 @@
 //!   η̂ = H⁻¹t·(tᵀH⁻¹g)/(tᵀH⁻¹t) − H⁻¹g, the slice's χ² is |r|² + gᵀη̂, its information
 //!   det H⊥ = det H·(tᵀH⁻¹t)/|t|², and the cell's mass is
 //!   p(x* + η̂)·e^(−χ²/2)·|t|·det(H⊥)^(−½)·Δα (p the scene prior), with C Gaussian on the
-//!   slice (covariance: the C block of H⁻¹ − H⁻¹ttᵀH⁻¹/(tᵀH⁻¹t)). The α quadrature keeps
-//!   what a single Gaussian cannot (folds, long valleys where the prior decides,
-//!   near-solutions that noise turns into solutions), at a small constant factor over
-//!   the seed version's cost.
+//!   slice (covariance: the C block of H⁻¹ − H⁻¹ttᵀH⁻¹/(tᵀH⁻¹t)). Because x*(α) holds
+//!   the measured values, it can lie far from its slice's mode; the Gauss–Newton step is
+//!   iterated (damped) to that mode first (`laplace_iterations`) and the approximation
+//!   taken there. The α quadrature keeps what a single Gaussian cannot (folds, long
+//!   valleys where the prior decides, near-solutions that noise turns into solutions), at
+//!   a small constant factor over the seed version's cost.
 //! * [`Method::Baseline`] — Padgett-style: each view alone, no motion model (camera
 //!   anywhere on its locus, C anywhere on its ray, bearings perturbed by their noise),
 //!   each view's posterior P(s | zᵢ) is mixed with `floor` of the uniform distribution

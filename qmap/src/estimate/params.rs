@@ -189,6 +189,11 @@ pub struct FastParams {
     /// Ridge added to the whitened information of every cell (keeps it invertible on
     /// degenerate geometry).
     pub laplace_ridge: f64,
+    /// Gauss–Newton steps from each chain point toward the mode of its slice before the
+    /// Laplace approximation is taken (at most; they stop once converged). 0: the Laplace
+    /// approximation is linearised at the chain point of the measured values, which can
+    /// lie far from the slice's mode (ill-conditioned loci, large heading noise).
+    pub laplace_iterations: usize,
     /// Draws of C per cell.
     pub c_samples: usize,
     /// Scene prior of the cells' masses (see [`FullParams::scene_box`]); `None`: a flat
@@ -212,6 +217,7 @@ impl Default for FastParams {
             soft_chain: true,
             laplace: true,
             laplace_ridge: 0.01,
+            laplace_iterations: 10,
             c_samples: 4,
             scene_box: Some([1.0, 1.0]),
         }
@@ -376,6 +382,9 @@ impl EstimatorParams {
         }
         if !(f.laplace_ridge >= 0.0 && f.laplace_ridge.is_finite()) {
             return bad("fast.laplace_ridge", "must be a finite number >= 0");
+        }
+        if f.laplace_iterations > 1000 {
+            return bad("fast.laplace_iterations", "must be <= 1000");
         }
         if f.c_samples == 0 || f.c_samples > 100_000 {
             return bad("fast.c_samples", "must be in 1..=100000");
