@@ -556,24 +556,34 @@ impl TripletGraph {
         region: &BTreeSet<TripletId>,
         fixed: impl Fn(TripletId) -> Option<&'d Dist>,
     ) -> Result<TripletMarginals, QmapError> {
-        let mut touching: Vec<NodeIndex> = Vec::new();
-        let mut vars: Vec<u32> = Vec::with_capacity(region.len());
+        // The factor nodes touching the region and the variables of the region and those
+        // factors, each marked once and then listed in index order (insertion order).
+        let mut is_touching = vec![false; self.graph.node_count()];
+        let mut is_var = vec![false; self.triplets.len()];
         for id in region {
             let n = *self.index.get(id).ok_or(QmapError::UnknownTriplet(*id))?;
-            vars.push(self.triplet(n).1);
-            touching.extend(self.graph.neighbors(n));
-        }
-        touching.sort_unstable();
-        touching.dedup();
-        for &f in &touching {
-            match &self.graph[f] {
-                GNode::Composition { vars: v } => vars.extend_from_slice(v),
-                GNode::PermLink { vars: v, .. } => vars.extend_from_slice(v),
-                GNode::Triplet { .. } => {}
+            is_var[self.triplet(n).1 as usize] = true;
+            for f in self.graph.neighbors(n) {
+                is_touching[f.index()] = true;
             }
         }
-        vars.sort_unstable();
-        vars.dedup();
+        let touching: Vec<NodeIndex> = (0..is_touching.len())
+            .filter(|&i| is_touching[i])
+            .map(NodeIndex::new)
+            .collect();
+        for &f in &touching {
+            let v: &[u32] = match &self.graph[f] {
+                GNode::Composition { vars: v } => v,
+                GNode::PermLink { vars: v, .. } => v,
+                GNode::Triplet { .. } => &[],
+            };
+            for &x in v {
+                is_var[x as usize] = true;
+            }
+        }
+        let vars: Vec<u32> = (0..is_var.len() as u32)
+            .filter(|&v| is_var[v as usize])
+            .collect();
         let local = |v: u32| vars.binary_search(&v).unwrap_or(usize::MAX);
         let mut m = Model::new(NUM_STATES);
         let mut ids = Vec::with_capacity(vars.len());

@@ -191,9 +191,15 @@ impl<'a> GainContext<'a> {
     /// of the build order). O(P·m) lookups for P distinct (pair, third) keys.
     pub(super) fn open_lists<'c>(&self, changed: impl Iterator<Item = &'c Tri>) -> OpenLists {
         use rayon::prelude::*;
-        let mut keys: Vec<PairThird> = changed.flat_map(|&t| tri_pairs(t)).collect();
-        keys.sort_unstable();
-        keys.dedup();
+        // Distinct keys, packed as (b, w, a) for a cheap sort (the order does not matter:
+        // the result is a map).
+        let mut packed: Vec<u128> = changed
+            .flat_map(|&t| tri_pairs(t))
+            .map(|([b, w], a)| pack_tri([b, w, a]))
+            .collect();
+        packed.sort_unstable();
+        packed.dedup();
+        let keys: Vec<PairThird> = packed.into_iter().map(unpack_pair_third).collect();
         keys.par_iter()
             .filter_map(|&([b, w], a)| {
                 let list = self.pairs.get(&[b, w])?;
@@ -609,10 +615,19 @@ impl<'a> GainContext<'a> {
     }
 }
 
-/// A sorted triplet packed into one integer, 42 bits per index, so that the integers
-/// order as the triplets do (lexicographically) for indices below 2⁴².
+/// Three indices packed into one integer, 42 bits each, so that the integers order as
+/// the triples do (lexicographically) for indices below 2⁴².
 fn pack_tri(t: Tri) -> u128 {
     ((t[0] as u128) << 84) | ((t[1] as u128) << 42) | t[2] as u128
+}
+
+/// The (pair, third) key of [`pack_tri`]`([b, w, a])`.
+fn unpack_pair_third(k: u128) -> PairThird {
+    let m = (1u128 << 42) - 1;
+    (
+        [(k >> 84) as usize, ((k >> 42) & m) as usize],
+        (k & m) as usize,
+    )
 }
 
 /// One triplet in view of a candidate, with its stage-A posterior.
