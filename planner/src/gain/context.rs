@@ -538,20 +538,13 @@ impl<'a> GainContext<'a> {
                 }
             }
         }
-        let is_changed = |t: &Tri| {
+        let changed_at = |t: &Tri| {
             t.iter()
                 .all(|&l| in_changed.get(l).copied().unwrap_or(false))
-                && changed_level.contains_key(t)
+                .then(|| changed_level.get(t).copied())
+                .flatten()
         };
-        let changed_at = |t: &Tri| {
-            if t.iter()
-                .all(|&l| in_changed.get(l).copied().unwrap_or(false))
-            {
-                changed_level.get(t).copied()
-            } else {
-                None
-            }
-        };
+        let is_changed = |t: &Tri| changed_at(t).is_some();
         // The changed triplets that were not known, by pair (the known ones are in the
         // pair index already).
         let mut fresh: FxHashMap<[usize; 2], Vec<(usize, f64)>> = FxHashMap::default();

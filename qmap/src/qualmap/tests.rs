@@ -148,6 +148,19 @@ fn a_bad_keyframe_is_an_error() {
     assert!(QualMap::new(bad, 0).is_err());
 }
 
+/// The corridor drive's `k`-th pose (0.25 m steps along x with a small wobble) and the
+/// landmarks of `lms` within `range` of it.
+fn corridor_view(lms: &[(u32, [f64; 2])], k: u32, range: f64) -> ([f64; 3], Vec<(u32, [f64; 2])>) {
+    let x = 0.25 * k as f64;
+    let pose = [x, 0.1 * (k as f64 * 0.7).sin(), 0.05 * (k as f64).cos()];
+    let seen = lms
+        .iter()
+        .copied()
+        .filter(|(_, p)| (p[0] - pose[0]).hypot(p[1] - pose[1]) <= range)
+        .collect();
+    (pose, seen)
+}
+
 /// A row of landmarks 1.5 m apart and a robot driving along it that sees those within
 /// `range` of each pose (azimuths exact).
 fn corridor_map(params: QualMapParams, landmarks: u32, range: f64) -> QualMap {
@@ -156,13 +169,7 @@ fn corridor_map(params: QualMapParams, landmarks: u32, range: f64) -> QualMap {
         .collect();
     let mut m = QualMap::new(params, 3).unwrap();
     for k in 0..(landmarks * 6) {
-        let x = 0.25 * k as f64;
-        let pose = [x, 0.1 * (k as f64 * 0.7).sin(), 0.05 * (k as f64).cos()];
-        let seen: Vec<(u32, [f64; 2])> = lms
-            .iter()
-            .copied()
-            .filter(|(_, p)| (p[0] - pose[0]).hypot(p[1] - pose[1]) <= range)
-            .collect();
+        let (pose, seen) = corridor_view(&lms, k, range);
         m.add_keyframe(pose, &azimuths(pose, &seen)).unwrap();
     }
     m
@@ -227,13 +234,7 @@ fn incremental_propagation_over_the_whole_graph_equals_a_full_pass() {
     )
     .unwrap();
     for k in 0..54 {
-        let x = 0.25 * k as f64;
-        let pose = [x, 0.1 * (k as f64 * 0.7).sin(), 0.05 * (k as f64).cos()];
-        let seen: Vec<(u32, [f64; 2])> = lms
-            .iter()
-            .copied()
-            .filter(|(_, p)| (p[0] - pose[0]).hypot(p[1] - pose[1]) <= 4.0)
-            .collect();
+        let (pose, seen) = corridor_view(&lms, k, 4.0);
         for m in [&mut inc, &mut full] {
             m.add_keyframe(pose, &azimuths(pose, &seen)).unwrap();
             if k % 9 == 8 {
@@ -272,13 +273,7 @@ fn a_reestimate_within_the_tolerance_is_not_handed_to_the_graph() {
     .unwrap();
     let mut held_back = 0;
     for k in 0..54 {
-        let x = 0.25 * k as f64;
-        let pose = [x, 0.1 * (k as f64 * 0.7).sin(), 0.05 * (k as f64).cos()];
-        let seen: Vec<(u32, [f64; 2])> = lms
-            .iter()
-            .copied()
-            .filter(|(_, p)| (p[0] - pose[0]).hypot(p[1] - pose[1]) <= 4.0)
-            .collect();
+        let (pose, seen) = corridor_view(&lms, k, 4.0);
         let mut az = azimuths(pose, &seen);
         for (i, a) in az.values_mut().enumerate() {
             *a += 0.02 * ((k as f64) * 1.3 + i as f64 * 2.1).sin();
