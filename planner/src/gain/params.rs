@@ -25,7 +25,12 @@ pub struct GainParams {
     /// Seed of the sampling (common random numbers across candidates).
     pub seed: u64,
     /// Stage B: candidates (best by stage A) re-scored with the single-triplet estimator
-    /// (0 disables stage B).
+    /// (0 disables stage B). Default 8: stage B is about a third of a decision's scoring,
+    /// and against 16 (the first default) the decisions of `qexplore bench scale` runs
+    /// were the same in 12 of 14 generated worlds (open n = 100 at nine world seeds
+    /// 100–1100, n = 60 at two, n = 200 at one; clutter n = 100 at two); in the other two
+    /// the landmarks seen went 95 → 91 and 30 → 30 (observed accuracy 0.994 → 1.0), at
+    /// about 0.88× the decision time (2026-12-21).
     pub rescore_top: usize,
     /// Stage B: triplets per candidate run through the estimator (least known first).
     pub rescore_triplets: usize,
@@ -69,7 +74,7 @@ impl Default for GainParams {
             alpha: 0.5,
             composition_weight: 0.5,
             seed: 0,
-            rescore_top: 16,
+            rescore_top: 8,
             rescore_triplets: 4,
             rescore_samples: 3,
             rescore_max_views: 4,
