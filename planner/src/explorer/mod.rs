@@ -871,6 +871,108 @@ impl Explorer {
         true
     }
 
+    /// The timed part of a decision after the known obstacles: the roadmap's repair, the
+    /// propagation beside the policy's preparation, then the policy's decision.
+    /// `O(propagation + decision)`.
+    fn decision_core(
+        &mut self,
+        known: &ObstacleSet,
+        checker: &DiscChecker<'_>,
+        here: Pose2,
+        plan_radius: f64,
+        r: f64,
+    ) -> Result<Outcome, PlannerError> {
+        {
+            let full = DiscChecker::new(known, plan_radius)?;
+            match self.prm.as_mut() {
+                None => {
+                    let b = self.setup.bounds;
+                    let mut pp = self.params.prm.clone();
+                    pp.seed = self.seed;
+                    self.prm = Some(Prm::build(
+                        &full,
+                        Point::new(b[0], b[1]),
+                        Point::new(b[2], b[3]),
+                        pp,
+                    )?);
+                }
+                Some(prm) => {
+                    let changed = std::mem::take(&mut self.changed);
+                    prm.repair(&full, &changed, plan_radius);
+                }
+            }
+        }
+        self.changed.clear();
+        // The qualitative map propagates while the policy prepares what does not read it
+        // (the nbv policy's candidate views); the result is the same as one after the
+        // other.
+        {
+            let keyframes = self.qualmap.keyframes().to_vec();
+            let prm = self
+                .prm
+                .as_mut()
+                .ok_or_else(|| PlannerError::invalid("prm", "roadmap missing"))?;
+            let mut pctx = PrepareContext {
+                pose: here,
+                belief: &self.belief,
+                keyframes: &keyframes,
+                coverage: &self.coverage,
+                obstacles: known,
+                checker,
+                prm,
+                memory: &self.memory,
+                bounds: self.setup.bounds,
+                params: &self.params,
+            };
+            let (qualmap, belief, policy) = (&mut self.qualmap, &self.belief, &mut self.policy);
+            let (propagated, prepared) = rayon::join(
+                || qualmap.propagate_in_loop(belief),
+                || policy.prepare(&mut pctx),
+            );
+            propagated?;
+            prepared?;
+        }
+        let cylinders = self.cylinders();
+        let reach_radius = self.params.reach_radius(r);
+        // Computed on first use only: the nbv policy needs it just for its frontier
+        // fallback and for goals the roadmap does not reach.
+        let clearance = &self.clearance;
+        let reach: LazyReach<'_> = LazyCell::new(Box::new(move || {
+            clearance.reach(
+                Point::new(here.x, here.y),
+                reach_radius,
+                &cylinders,
+                reach_radius + 0.2,
+                plan_radius + 0.2,
+            )
+        }));
+        let outcome = {
+            let prm = self
+                .prm
+                .as_mut()
+                .ok_or_else(|| PlannerError::invalid("prm", "roadmap missing"))?;
+            let mut ctx = DecisionContext {
+                pose: here,
+                belief: &self.belief,
+                qualmap: &self.qualmap,
+                coverage: &self.coverage,
+                obstacles: known,
+                checker,
+                prm,
+                reach: &reach,
+                memory: &self.memory,
+                robot: self.setup.robot,
+                sensor: self.setup.sensor,
+                bounds: self.setup.bounds,
+                rng: &mut self.rng,
+                params: &self.params,
+            };
+            self.policy.decide(&mut ctx)?
+        };
+        drop(reach);
+        Ok(outcome)
+    }
+
     fn decide(
         &mut self,
         reason: ReplanReason,
@@ -924,94 +1026,11 @@ impl Explorer {
             plan_radius
         };
         let checker = DiscChecker::new(&known, radius)?;
-        {
-            let full = DiscChecker::new(&known, plan_radius)?;
-            match self.prm.as_mut() {
-                None => {
-                    let b = self.setup.bounds;
-                    let mut pp = self.params.prm.clone();
-                    pp.seed = self.seed;
-                    self.prm = Some(Prm::build(
-                        &full,
-                        Point::new(b[0], b[1]),
-                        Point::new(b[2], b[3]),
-                        pp,
-                    )?);
-                }
-                Some(prm) => {
-                    let changed = std::mem::take(&mut self.changed);
-                    prm.repair(&full, &changed, plan_radius);
-                }
-            }
-        }
-        self.changed.clear();
-        // The qualitative map propagates while the policy prepares what does not read it
-        // (the nbv policy's candidate views); the result is the same as one after the
-        // other.
-        {
-            let keyframes = self.qualmap.keyframes().to_vec();
-            let prm = self
-                .prm
-                .as_mut()
-                .ok_or_else(|| PlannerError::invalid("prm", "roadmap missing"))?;
-            let mut pctx = PrepareContext {
-                pose: here,
-                belief: &self.belief,
-                keyframes: &keyframes,
-                coverage: &self.coverage,
-                obstacles: &known,
-                checker: &checker,
-                prm,
-                memory: &self.memory,
-                bounds: self.setup.bounds,
-                params: &self.params,
-            };
-            let (qualmap, belief, policy) = (&mut self.qualmap, &self.belief, &mut self.policy);
-            let (propagated, prepared) = rayon::join(
-                || qualmap.propagate_in_loop(belief),
-                || policy.prepare(&mut pctx),
-            );
-            propagated?;
-            prepared?;
-        }
-        let cylinders = self.cylinders();
-        let reach_radius = self.params.reach_radius(r);
-        // Computed on first use only: the nbv policy needs it just for its frontier
-        // fallback and for goals the roadmap does not reach.
-        let clearance = &self.clearance;
-        let reach: LazyReach<'_> = LazyCell::new(Box::new(move || {
-            clearance.reach(
-                Point::new(here.x, here.y),
-                reach_radius,
-                &cylinders,
-                reach_radius + 0.2,
-                plan_radius + 0.2,
-            )
-        }));
-        let outcome = {
-            let prm = self
-                .prm
-                .as_mut()
-                .ok_or_else(|| PlannerError::invalid("prm", "roadmap missing"))?;
-            let mut ctx = DecisionContext {
-                pose: here,
-                belief: &self.belief,
-                qualmap: &self.qualmap,
-                coverage: &self.coverage,
-                obstacles: &known,
-                checker: &checker,
-                prm,
-                reach: &reach,
-                memory: &self.memory,
-                robot: self.setup.robot,
-                sensor: self.setup.sensor,
-                bounds: self.setup.bounds,
-                rng: &mut self.rng,
-                params: &self.params,
-            };
-            self.policy.decide(&mut ctx)?
-        };
-        drop(reach);
+        // The rest runs on a worker of rayon's pool (from outside the pool, `rayon::scope`
+        // runs its closure there): the decision's many parallel steps then share their
+        // work between the workers directly, instead of each being handed over from this
+        // thread and back.
+        let outcome = rayon::scope(|_| self.decision_core(&known, &checker, here, plan_radius, r))?;
         let ms = t0.elapsed().as_secs_f64() * 1000.0;
         self.decisions += 1;
         let (plan, stop) = match outcome {
