@@ -110,8 +110,13 @@ pub struct MrclamParams {
     pub range_noise: f64,
     /// Views a triplet needs (at least 3).
     pub min_views: usize,
-    /// Views one estimate uses at most; `None`: 4 for the chain methods (more views make
-    /// the chain fail more often), 8 for `posed`.
+    /// Views one estimate uses at most; `None`: 8 for `fast` and `posed`, 4 for `full`.
+    /// Since `fast` takes its Laplace step at the slice mode, more views sharpen it more
+    /// than they mislead it: on 24 synthetic 1-hour logs not used to choose this (arena,
+    /// field and office, seeds 41–44 and 51–54; 459 triplets) 8 against 4 gave Brier
+    /// 0.496 against 0.525, log score −1.32 against −1.39, median DMSE 0.53 against 0.59,
+    /// and ECE 0.090 against 0.079. `full` with 8 was overconfident (seeds 11–14: Brier
+    /// 0.585 against 0.512, ECE 0.18 against 0.09).
     pub max_views: Option<usize>,
     /// Minimum distance between the poses of two views of a triplet (m); `None`: 1 m for
     /// the chain methods, 0.25 m for `posed`. The chain methods take the measured values
@@ -168,8 +173,8 @@ impl MrclamParams {
     /// The views one estimate uses at most (`max_views` or the method's default).
     pub fn views_cap(&self) -> usize {
         self.max_views.unwrap_or(match self.method {
-            MrclamMethod::Fast | MrclamMethod::Full => 4,
-            MrclamMethod::Posed => 8,
+            MrclamMethod::Full => 4,
+            MrclamMethod::Fast | MrclamMethod::Posed => 8,
         })
     }
 
