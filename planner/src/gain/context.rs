@@ -197,11 +197,14 @@ impl<'a> GainContext<'a> {
             .flat_map(|&t| tri_pairs(t))
             .map(|([b, w], a)| pack_tri([b, w, a]))
             .collect();
-        packed.sort_unstable();
+        packed.par_sort_unstable();
         packed.dedup();
-        let keys: Vec<PairThird> = packed.into_iter().map(unpack_pair_third).collect();
-        keys.par_iter()
-            .filter_map(|&([b, w], a)| {
+        // Built in key order (an indexed parallel collect keeps it), so the lists are
+        // looked up by binary search instead of being inserted into a map one by one.
+        let lists: Vec<(u128, Vec<OpenSource>)> = packed
+            .par_iter()
+            .filter_map(|&k| {
+                let ([b, w], a) = unpack_pair_third(k);
                 let list = self.pairs.get(&[b, w])?;
                 let mut open = Vec::new();
                 for &(d, level) in list {
@@ -219,11 +222,10 @@ impl<'a> GainContext<'a> {
                         open.push(OpenSource { d, level, targets });
                     }
                 }
-                (!open.is_empty()).then_some((([b, w], a), open))
+                (!open.is_empty()).then_some((k, open))
             })
-            .collect::<Vec<_>>()
-            .into_iter()
-            .collect()
+            .collect();
+        OpenLists { lists }
     }
 
     /// Present level of a triplet (0 when unknown).
@@ -406,18 +408,20 @@ impl<'a> GainContext<'a> {
     /// without taking the cache's lock per triplet. O(U·S_o·S_i) for U new triplets.
     pub(super) fn prefill<'t>(&self, tris: impl Iterator<Item = &'t Tri>) {
         use rayon::prelude::*;
+        let all: Vec<Tri> = tris.copied().collect();
         let mut need: Vec<Tri> = {
             let Ok(cache) = self.pre.read() else {
                 return;
             };
-            tris.copied()
+            all.par_iter()
+                .copied()
                 .filter(|t| {
                     let host = self.rec.get(t).and_then(|r| r.isc);
                     !host.is_some_and(|h| h >= self.saturation) && !cache.contains_key(t)
                 })
                 .collect()
         };
-        need.sort_unstable();
+        need.par_sort_unstable();
         need.dedup();
         if need.is_empty() {
             return;
@@ -639,8 +643,23 @@ pub(super) struct SeenTriplet {
 /// A landmark pair (b, w) and the third landmark a of a triplet on it.
 type PairThird = ([usize; 2], usize);
 
-/// The open-target lists of a batch ([`GainContext::open_lists`]).
-pub(super) type OpenLists = FxHashMap<PairThird, Vec<OpenSource>>;
+/// The open-target lists of a batch ([`GainContext::open_lists`]): by (pair, third) key,
+/// packed ([`pack_tri`] of `[b, w, a]`) and ascending.
+pub(super) struct OpenLists {
+    lists: Vec<(u128, Vec<OpenSource>)>,
+}
+
+impl OpenLists {
+    /// The open sources of the pair (b, w) for the third landmark a. O(log P).
+    pub(super) fn get(&self, key: &PairThird) -> Option<&Vec<OpenSource>> {
+        let ([b, w], a) = *key;
+        let k = pack_tri([b, w, a]);
+        self.lists
+            .binary_search_by_key(&k, |e| e.0)
+            .ok()
+            .map(|i| &self.lists[i].1)
+    }
+}
 
 /// A known source of an open composition target (see [`GainContext::open_lists`]): the third
 /// landmark d, the present level of {b, w, d}, and the open targets {a, b, d} / {a, w, d}
