@@ -879,9 +879,9 @@ impl Explorer {
         known: &ObstacleSet,
         checker: &DiscChecker<'_>,
         here: Pose2,
-        plan_radius: f64,
-        r: f64,
     ) -> Result<Outcome, PlannerError> {
+        let plan_radius = self.plan_radius();
+        let r = self.setup.robot.radius;
         {
             let full = DiscChecker::new(known, plan_radius)?;
             match self.prm.as_mut() {
@@ -1030,7 +1030,7 @@ impl Explorer {
         // runs its closure there): the decision's many parallel steps then share their
         // work between the workers directly, instead of each being handed over from this
         // thread and back.
-        let outcome = rayon::scope(|_| self.decision_core(&known, &checker, here, plan_radius, r))?;
+        let outcome = rayon::scope(|_| self.decision_core(&known, &checker, here))?;
         let ms = t0.elapsed().as_secs_f64() * 1000.0;
         self.decisions += 1;
         let (plan, stop) = match outcome {

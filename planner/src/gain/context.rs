@@ -187,12 +187,11 @@ impl<'a> GainContext<'a> {
     /// {a, b, d} / {a, w, d} are not known, with their present composition levels. In a
     /// well-observed map most targets of two known triplets are known themselves; the
     /// composed gain of a candidate then visits only the open ones. Built once per batch
-    /// for the pairs the candidates touch, in parallel (the result is a map, independent
-    /// of the build order). O(P·m) lookups for P distinct (pair, third) keys.
+    /// for the pairs the candidates touch, in parallel (the result is in key order,
+    /// independent of the thread count). O(P·m) lookups for P distinct (pair, third) keys.
     pub(super) fn open_lists<'c>(&self, changed: impl Iterator<Item = &'c Tri>) -> OpenLists {
         use rayon::prelude::*;
-        // Distinct keys, packed as (b, w, a) for a cheap sort (the order does not matter:
-        // the result is a map).
+        // Distinct keys, packed as (b, w, a) for a cheap sort.
         let mut packed: Vec<u128> = changed
             .flat_map(|&t| tri_pairs(t))
             .map(|([b, w], a)| pack_tri([b, w, a]))
@@ -560,7 +559,6 @@ impl<'a> GainContext<'a> {
             }
         }
         let f = 1.0 - self.params.alpha * self.params.alpha;
-        // The best new level of every raised target.
         // The best new level of every raised target and its present composition level,
         // keyed by the packed target (`pack_tri`: the same order, cheaper to hash and sort).
         let mut raised: FxHashMap<u128, (f64, f64)> = FxHashMap::default();

@@ -50,7 +50,7 @@
 // `!(x > 0.0)` is used on purpose: it is also true for NaN.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
-use super::chain::{Draw, chain};
+use super::chain::{Draw, Hyp, chain};
 use super::locus::*;
 use super::{Core, Estimate, wrap_angle};
 use crate::edc::{NUM_STATES, classify_frame};
@@ -282,6 +282,14 @@ impl Slicer {
         }
     }
 
+    /// [`Slicer::jacobian`] at the current iterate `self.xs`. O(m).
+    fn jacobian_at_iterate(&mut self, meas: &[Meas], sa: f64, sh: f64) -> Option<f64> {
+        let xs = std::mem::take(&mut self.xs);
+        let r = self.jacobian(&xs, meas, sa, sh);
+        self.xs = xs;
+        r
+    }
+
     /// H = JᵀJ, g = Jᵀr from the rows of [`Slicer::jacobian`], the Cholesky factor of
     /// H + ridge·I in `h`, and the solves H⁻¹g, H⁻¹n (n = `self.t`) in `self.sol`;
     /// returns ln det. O(m·25 + k³).
@@ -353,12 +361,7 @@ impl Slicer {
         let k = self.k;
         let ci = k - 2;
         self.xs.copy_from_slice(x);
-        let mut r2 = {
-            let xs = std::mem::take(&mut self.xs);
-            let r = self.jacobian(&xs, meas, sa, sh);
-            self.xs = xs;
-            r?
-        };
+        let mut r2 = self.jacobian_at_iterate(meas, sa, sh)?;
         let mut logdet = self.linearise(ridge)?;
         let (mut s, mut gde) = self.step()?;
         for _ in 0..iterations {
@@ -387,10 +390,7 @@ impl Slicer {
             }
             if !accepted {
                 // restore the rows of the current iterate
-                let xs = std::mem::take(&mut self.xs);
-                let r = self.jacobian(&xs, meas, sa, sh);
-                self.xs = xs;
-                r?;
+                self.jacobian_at_iterate(meas, sa, sh)?;
                 logdet = self.linearise(ridge)?;
                 (s, gde) = self.step()?;
                 break;
@@ -426,6 +426,30 @@ impl Slicer {
             logd,
             chol: [l11, l21, l22],
         })
+    }
+
+    /// The chain point of cell `h` (its `poses`) into `x` and its tangent into `self.t`:
+    /// [`Slicer::tangent`], and for a chain with a soft step (the tangent point of a locus
+    /// the motion ray misses) [`Slicer::difference_tangent`] instead. Such a step moves
+    /// with the chain at a finite rate, but the tangent formula assumes an exact
+    /// intersection and is singular where the ray touches the locus. `None` when the cell
+    /// has no tangent. O(n).
+    #[allow(clippy::too_many_arguments)]
+    fn cell_tangent(
+        &mut self,
+        x: &mut [f64],
+        poses: &[Pose],
+        h: &Hyp,
+        meas: &[Meas],
+        geo: &Geo,
+        alen: f64,
+        buf: &mut Vec<Pose>,
+    ) -> Option<()> {
+        self.tangent(x, poses, &h.fit, meas, h.u, geo.min_gamma)?;
+        if poses.iter().any(|q| q.pen != 0.0) {
+            self.difference_tangent(meas, h.u, h.width, h.branch, geo, alen, buf)?;
+        }
+        Some(())
     }
 
     /// The chain's tangent dx/dα into `self.t` by central differences of the chain
@@ -593,19 +617,8 @@ impl Core {
         for (i, h) in d.hyps.iter().enumerate() {
             let poses = &d.poses[i * n..(i + 1) * n];
             if sl
-                .tangent(&mut x, poses, &h.fit, meas, h.u, geo.min_gamma)
+                .cell_tangent(&mut x, poses, h, meas, &geo, alen, &mut buf)
                 .is_none()
-            {
-                continue;
-            }
-            // A soft step (the tangent point of a locus the motion ray misses) moves with
-            // the chain at a finite rate, but the tangent formula assumes an exact
-            // intersection and is singular where the ray touches the locus: the tangent
-            // of such a chain by central differences instead.
-            if poses.iter().any(|q| q.pen != 0.0)
-                && sl
-                    .difference_tangent(meas, h.u, h.width, h.branch, &geo, alen, &mut buf)
-                    .is_none()
             {
                 continue;
             }
@@ -677,15 +690,8 @@ mod tests {
         for (i, h) in d.hyps.iter().enumerate() {
             let poses = &d.poses[i * n..(i + 1) * n];
             if sl
-                .tangent(&mut x, poses, &h.fit, &d.meas, h.u, geo.min_gamma)
+                .cell_tangent(&mut x, poses, h, &d.meas, &geo, alen, &mut buf)
                 .is_none()
-            {
-                continue;
-            }
-            if poses.iter().any(|q| q.pen != 0.0)
-                && sl
-                    .difference_tangent(&d.meas, h.u, h.width, h.branch, &geo, alen, &mut buf)
-                    .is_none()
             {
                 continue;
             }
