@@ -63,12 +63,14 @@ pub fn estimate_triplet<'py>(
                     b,
                     c,
                     heading: None,
+                    move_length: None,
                 }),
                 ([4], &[a, b, c, h]) => vs.push(View {
                     a,
                     b,
                     c,
                     heading: Some(h),
+                    move_length: None,
                 }),
                 (shape, _) => {
                     return Err(bad(format!(

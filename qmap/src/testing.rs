@@ -287,6 +287,7 @@ pub fn check_estimator_symmetry<E: std::fmt::Display>(
             b: -v.b,
             c: -v.c,
             heading: v.heading.map(|h| -h),
+            move_length: v.move_length,
         })
         .collect();
     let swapped: Vec<View> = views

@@ -6,7 +6,8 @@ use qmap::edc::classify;
 use qmap::error::QmapError;
 use qmap::estimate::FullSampler;
 use qmap::estimate::{
-    EstimatorParams, Fallback, Method, Noise, TripletEstimator, View, estimate, simulate_views,
+    EstimatorParams, Fallback, Method, MoveLength, Noise, TripletEstimator, View, estimate,
+    simulate_views,
 };
 use qmap::triplet_bench::{BenchConfig, bench_scenario};
 use rand::SeedableRng;
@@ -50,6 +51,7 @@ fn degenerate_cases() -> Vec<Vec<View>> {
         b,
         c,
         heading: h,
+        move_length: None,
     };
     vec![
         // camera on the line AB (A and B in the same direction), every view
@@ -223,6 +225,7 @@ fn bad_views_are_errors_and_leave_estimator_unchanged() {
         b: 0.0,
         c: 0.0,
         heading: None,
+        move_length: None,
     };
     assert!(est.add_view(bad).is_err());
     assert_eq!(est.views().len(), 0);
@@ -231,6 +234,7 @@ fn bad_views_are_errors_and_leave_estimator_unchanged() {
     let views = simulate_views(a, b, c, &poses, noise, &mut rng).unwrap();
     let first = View {
         heading: None,
+        move_length: None,
         ..views[0]
     };
     est.add_view(first).unwrap();
@@ -372,4 +376,84 @@ fn seed_tree_is_valid_reproducible_and_informative() {
     let mean = p_truth / n as f64;
     // uniform would give 0.05; the chain sampler gives about 0.6 on these scenarios
     assert!(mean > 0.4, "mean P(truth) {mean}");
+}
+
+/// The views of `poses` with the true length of every move (relative error `rel_sd`).
+fn with_move_lengths(views: &[View], poses: &[[f64; 3]], rel_sd: f64) -> Vec<View> {
+    views
+        .iter()
+        .enumerate()
+        .map(|(i, v)| View {
+            move_length: poses.get(i + 1).map(|q| MoveLength {
+                length: (q[0] - poses[i][0]).hypot(q[1] - poses[i][1]),
+                rel_sd,
+            }),
+            ..*v
+        })
+        .collect()
+}
+
+/// Measured move lengths (exact here, told 2%) sharpen the fast method: over the bench's
+/// noisy scenarios (2°/5°) the mean entropy falls. The mean log score must stay within
+/// 0.1 of the estimate without them. It does not improve: on 150 trials it was −0.96
+/// against −0.93 (at 10% it improves, at 0.5% it is −0.95), so the Laplace slice
+/// approximates a posterior this sharp less well (a known weakness; on the MRCLAM-format
+/// logs the lengths improve every proper score, see `eval::mrclam`).
+#[test]
+fn move_lengths_sharpen_fast() {
+    let noise = Noise::from_deg(2.0, 5.0);
+    let mut refined = EstimatorParams::default();
+    refined.fast.chain.first_samples = 512;
+    refined.fast.mass_refine_top = 8;
+    let (mut ls0, mut ls1, mut h0, mut h1) = (0.0, 0.0, 0.0, 0.0);
+    let trials = 48;
+    for t in 0..trials {
+        let (a, b, c, poses) = bench_scenario(&BenchConfig::default(), t);
+        let mut rng = ChaCha8Rng::seed_from_u64(t as u64);
+        let views = simulate_views(a, b, c, &poses, noise, &mut rng).unwrap();
+        let lv = with_move_lengths(&views, &poses, 0.02);
+        let truth = classify(a, b, c).unwrap();
+        let e0 = estimate(&views, Method::Fast, noise, &refined, 1).unwrap();
+        let e1 = estimate(&lv, Method::Fast, noise, &refined, 1).unwrap();
+        ls0 += e0.distribution.p(truth).max(1e-6).ln();
+        ls1 += e1.distribution.p(truth).max(1e-6).ln();
+        h0 += e0.distribution.entropy();
+        h1 += e1.distribution.entropy();
+    }
+    let n = trials as f64;
+    assert!(
+        ls1 / n > ls0 / n - 0.1,
+        "log score {} vs {}",
+        ls1 / n,
+        ls0 / n
+    );
+    assert!(h1 < h0, "entropy {h1} vs {h0}");
+}
+
+#[test]
+fn bad_move_lengths_are_errors() {
+    let noise = Noise::from_deg(2.0, 5.0);
+    let mut est =
+        TripletEstimator::new(Method::Fast, noise, EstimatorParams::default(), 0).unwrap();
+    for (length, rel_sd) in [
+        (0.0, 0.1),
+        (1.0, 0.0),
+        (f64::NAN, 0.1),
+        (1.0, f64::INFINITY),
+    ] {
+        let v = View {
+            a: 0.1,
+            b: -0.1,
+            c: 0.0,
+            heading: Some(0.0),
+            move_length: Some(MoveLength { length, rel_sd }),
+        };
+        let e = est.add_view(v).unwrap_err();
+        assert!(e.to_string().contains("move_length"), "{e}");
+        assert_eq!(est.views().len(), 0);
+    }
+    let mut p = EstimatorParams::default();
+    p.fast.mass_refine_top = 4;
+    p.fast.mass_refine_factor = 1;
+    assert!(TripletEstimator::new(Method::Fast, noise, p, 0).is_err());
 }

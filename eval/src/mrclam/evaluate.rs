@@ -88,6 +88,24 @@ pub enum Propagation {
     Bp,
 }
 
+/// The chain methods' estimator for logs: the library's defaults with a finer α
+/// quadrature for `fast` (1024 first cells, up to 8192 hypotheses, and the 8 heaviest
+/// cells split 8 ways twice on their Laplace masses, [`qmap::estimate::FastParams`]).
+/// With move lengths the posterior is narrower than the default grid's cells. On 24
+/// synthetic 1-hour logs (arena, field and office, seeds 61–64 and 71–74; 455
+/// triplets), the default grid with move lengths gave Brier 0.402, log score −1.42 and
+/// ECE 0.092; this grid 0.361, −1.05 and 0.063. An estimate costs a few times more;
+/// a log is still seconds.
+pub fn mrclam_estimator() -> EstimatorParams {
+    let mut e = EstimatorParams::default();
+    e.fast.chain.first_samples = 1024;
+    e.fast.chain.max_hypotheses = 8192;
+    e.fast.mass_refine_top = 8;
+    e.fast.mass_refine_factor = 8;
+    e.fast.mass_refine_levels = 2;
+    e
+}
+
 /// Parameters of [`evaluate`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -129,6 +147,14 @@ pub struct MrclamParams {
     /// window's first view) stays below this (degrees); with ground-truth poses the whole
     /// log is one window.
     pub max_heading_sd_deg: f64,
+    /// `fast` also gets the length of every move between a triplet's views from the
+    /// poses ([`qmap::estimate::MoveLength`]: only their ratios matter), with the relative
+    /// error the odometry noise model `odom` gives the move along its direction plus
+    /// `pose_floor_m` at each end. Off: the seed's model, directions of the moves only.
+    pub move_lengths: bool,
+    /// Parameters of the chain methods' estimator; the default is
+    /// [`mrclam_estimator`].
+    pub estimator: EstimatorParams,
     /// Odometry noise model behind `posed`'s pose covariances.
     pub odom: OdomNoise,
     /// Position standard deviation added to every pose prior (m).
@@ -158,6 +184,8 @@ impl Default for MrclamParams {
             max_views: None,
             min_baseline_m: None,
             max_heading_sd_deg: 8.0,
+            move_lengths: true,
+            estimator: mrclam_estimator(),
             odom: EXPORT_ODOM,
             pose_floor_m: 0.01,
             pose_floor_deg: 0.3,
@@ -219,6 +247,9 @@ impl MrclamParams {
                 "mrclam.pose_floor_m",
                 "pose_floor_m and pose_floor_deg must be > 0 (the first view's prior)",
             ));
+        }
+        if let Err(e) = self.estimator.validate() {
+            return Err(EvalError::param("mrclam.estimator", e.to_string()));
         }
         if self.min_views < 3 {
             return Err(EvalError::param(
@@ -491,6 +522,37 @@ fn chain_noise(
     }
 }
 
+/// The length of the move from view `a` to view `b` and its relative error: the
+/// dead-reckoned displacement `d`, with variance `d̂ᵀΣd̂` along its direction (`Σ` the
+/// covariance of the pose at `b` given the pose at `a`, [`DeadReckoning::relative_cov`];
+/// zero with ground-truth poses) plus `pose_floor_m`² at each end. `None` for a move of
+/// zero length. O(rows between the two views).
+fn move_length(
+    a: &ViewFrame,
+    b: &ViewFrame,
+    dr: Option<&DeadReckoning>,
+    p: &MrclamParams,
+) -> Option<MoveLength> {
+    let (dx, dy) = (b.pose[0] - a.pose[0], b.pose[1] - a.pose[1]);
+    let len = dx.hypot(dy);
+    if len.is_nan() || len <= 1e-9 {
+        return None;
+    }
+    let along = match dr {
+        Some(d) => {
+            let c = d.relative_cov(a.t, b.t, &p.odom);
+            let u = [dx / len, dy / len];
+            u[0] * u[0] * c[0][0] + 2.0 * u[0] * u[1] * c[0][1] + u[1] * u[1] * c[1][1]
+        }
+        None => 0.0,
+    };
+    let sd = (along.max(0.0) + 2.0 * p.pose_floor_m.powi(2)).sqrt();
+    (sd > 0.0).then(|| MoveLength {
+        length: len,
+        rel_sd: sd / len,
+    })
+}
+
 /// One triplet's estimate with what went into it.
 struct Estimated {
     /// The views as the estimator got them.
@@ -511,13 +573,15 @@ fn estimate_triplet(
     seed: u64,
 ) -> Estimated {
     let noise = chain_noise(chosen, views, dr, p);
+    let lengths = p.move_lengths && p.method == MrclamMethod::Fast;
     let vs: Vec<View> = chosen
         .iter()
         .enumerate()
         .map(|(j, &i)| {
             let v = &views[i];
-            let heading = chosen.get(j + 1).map(|&n| {
-                let q = views[n].pose;
+            let next = chosen.get(j + 1).map(|&n| &views[n]);
+            let heading = next.map(|w| {
+                let q = w.pose;
                 wrap_angle((q[1] - v.pose[1]).atan2(q[0] - v.pose[0]) - v.pose[2])
             });
             View {
@@ -525,6 +589,9 @@ fn estimate_triplet(
                 b: v.obs[&id[1]].0,
                 c: v.obs[&id[2]].0,
                 heading,
+                move_length: next
+                    .filter(|_| lengths)
+                    .and_then(|w| move_length(v, w, dr, p)),
             }
         })
         .collect();
@@ -535,7 +602,7 @@ fn estimate_triplet(
             } else {
                 ChainMethod::Full
             };
-            let e = qmap::estimate::estimate(&vs, m, noise, &EstimatorParams::default(), seed)
+            let e = qmap::estimate::estimate(&vs, m, noise, &p.estimator, seed)
                 .ok()
                 .map(|e| (e.distribution, e.fallback));
             Estimated {

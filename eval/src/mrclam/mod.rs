@@ -101,7 +101,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Matrix3, Point2};
 use qmap::dist::Dist;
 use qmap::edc::State;
-use qmap::estimate::{EstimatorParams, Method as ChainMethod, Noise, View};
+use qmap::estimate::{EstimatorParams, Method as ChainMethod, MoveLength, Noise, View};
 use qmap::graph::{GraphParams, Method as PropMethod, TripletGraph, TripletId};
 use qmap::propagate::BpParams;
 use qmap::refine::{PosePrior, RefineParams, refine_triplet_posed};

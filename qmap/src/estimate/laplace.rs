@@ -75,6 +75,9 @@ type Row = ([(usize, f64); 5], usize, f64);
 /// Reusable buffers of [`Slicer::slice`] for k unknowns and m measurements.
 struct Slicer {
     k: usize,
+    /// Per move with a measured length: (ln ℓ, 1/σ); empty when the lengths are not
+    /// used. With lengths, the unknown ln s is at index 3n (before C).
+    lens: Vec<(f64, f64)>,
     /// Sparse Jacobian rows.
     rows: Vec<Row>,
     /// k × k information, then its Cholesky factor (lower, row-major).
@@ -194,11 +197,19 @@ fn factor_solve_fixed<const K: usize>(
 }
 
 impl Slicer {
-    fn new(n: usize) -> Slicer {
-        let k = 3 * n + 2;
+    /// Buffers for `n` views; `lens` holds (ln ℓ, 1/σ) for each of the n − 1 moves, or
+    /// nothing (the lengths unused).
+    fn new(n: usize, lens: &[(f64, f64)]) -> Slicer {
+        let lens = if n >= 3 && lens.len() + 1 == n {
+            lens.to_vec()
+        } else {
+            Vec::new()
+        };
+        let k = 3 * n + 2 + usize::from(!lens.is_empty());
         Slicer {
             k,
-            rows: Vec::with_capacity(4 * n),
+            lens,
+            rows: Vec::with_capacity(5 * n),
             h: vec![0.0; k * k],
             g: vec![0.0; k],
             t: vec![0.0; k],
@@ -210,12 +221,13 @@ impl Slicer {
     }
 
     /// Whitened residuals and sparse Jacobian rows of the joint model at any point `x`
-    /// of the unknowns: every A/B/C azimuth (σφ) and every heading (σψ). On a chain
-    /// point the A/B azimuths and the exact heading steps have a zero residual; away from
-    /// it (the slice's Gauss–Newton iterates) they do not. Returns |r|². O(m).
+    /// of the unknowns: every A/B/C azimuth (σφ), every heading (σψ) and, where used,
+    /// every move length. On a chain point the A/B azimuths and the exact heading steps
+    /// have a zero residual; away from it (the slice's Gauss–Newton iterates) they do
+    /// not. Returns |r|². O(m).
     fn jacobian(&mut self, x: &[f64], meas: &[Meas], sa: f64, sh: f64) -> Option<f64> {
         let n = meas.len();
-        let ci = 3 * n;
+        let ci = self.k - 2;
         let c = [x[ci], x[ci + 1]];
         self.rows.clear();
         let mut r2 = 0.0;
@@ -260,6 +272,26 @@ impl Slicer {
                 ];
                 self.rows.push((e, 5, res));
             }
+        }
+        // move lengths: (ln|Pᵢ₊₁ − Pᵢ| + ln s − ln ℓᵢ)/σᵢ
+        let si = 3 * n;
+        for (i, &(ll, w)) in self.lens.iter().enumerate() {
+            let d = [x[3 * i + 3] - x[3 * i], x[3 * i + 4] - x[3 * i + 1]];
+            let d2 = d[0] * d[0] + d[1] * d[1];
+            if !(d2 > 1e-24) {
+                return None;
+            }
+            let res = (0.5 * d2.ln() + x[si] - ll) * w;
+            r2 += res * res;
+            let (gx, gy) = (d[0] / d2 * w, d[1] / d2 * w);
+            let e = [
+                (3 * i, -gx),
+                (3 * i + 1, -gy),
+                (3 * i + 3, gx),
+                (3 * i + 4, gy),
+                (si, w),
+            ];
+            self.rows.push((e, 5, res));
         }
         r2.is_finite().then_some(r2)
     }
@@ -315,6 +347,8 @@ impl Slicer {
         // views (k = 11: fixed-size rows the compiler unrolls)
         if k == 11 {
             factor_solve_fixed::<11>(&mut self.h, ridge, a, b)
+        } else if k == 12 {
+            factor_solve_fixed::<12>(&mut self.h, ridge, a, b)
         } else {
             let ld = cholesky(&mut self.h, k, ridge)?;
             Slicer::solve(&self.h, k, a);
@@ -476,6 +510,11 @@ impl Slicer {
                 return None;
             }
             let c = fit_c(buf, meas, geo, 1.0).c;
+            let ls = if self.lens.is_empty() {
+                None
+            } else {
+                Some(log_scale_fit(&self.lens, buf)?)
+            };
             let mut put = |j: usize, v: f64| {
                 if first {
                     self.xt[j] = v;
@@ -487,6 +526,9 @@ impl Slicer {
                 put(3 * q, p.p[0]);
                 put(3 * q + 1, p.p[1]);
                 put(3 * q + 2, p.th);
+            }
+            if let Some(ls) = ls {
+                put(3 * buf.len(), ls);
             }
             put(k - 2, c[0]);
             put(k - 1, c[1]);
@@ -522,8 +564,12 @@ impl Slicer {
         } else {
             fit.c
         };
-        x[3 * n] = c[0];
-        x[3 * n + 1] = c[1];
+        let ci = self.k - 2;
+        x[ci] = c[0];
+        x[ci + 1] = c[1];
+        if !self.lens.is_empty() {
+            x[3 * n] = log_scale_fit(&self.lens, poses)?;
+        }
         let t = &mut self.t;
         // P₁(α) = r(α)·(−s·sin α, cos α) with r = sin(π − |γ| − α)/sin|γ|
         let g = gamma_of(&meas[0], min_gamma);
@@ -561,8 +607,8 @@ impl Slicer {
         }
         // C: least squares in its bearings, Σᵢ (β(Pᵢ → C) − θᵢ − φCᵢ)² minimal
         if fit.ray {
-            t[3 * n] = 0.0;
-            t[3 * n + 1] = 0.0;
+            t[ci] = 0.0;
+            t[ci + 1] = 0.0;
         } else {
             let (mut a00, mut a01, mut a11, mut b0, mut b1) = (0.0, 0.0, 0.0, 0.0, 0.0);
             for (i, q) in poses.iter().enumerate() {
@@ -579,14 +625,76 @@ impl Slicer {
             if !(det > 0.0) {
                 return None;
             }
-            t[3 * n] = (a11 * b0 - a01 * b1) / det;
-            t[3 * n + 1] = (a00 * b1 - a01 * b0) / det;
+            t[ci] = (a11 * b0 - a01 * b1) / det;
+            t[ci + 1] = (a00 * b1 - a01 * b0) / det;
+        }
+        // ln s: its weighted least-squares fit moves as −Σwᵢ² d ln|ΔPᵢ| / Σwᵢ²
+        if !self.lens.is_empty() {
+            let (mut num, mut den) = (0.0, 0.0);
+            for (i, &(_, w)) in self.lens.iter().enumerate() {
+                let d = [
+                    poses[i + 1].p[0] - poses[i].p[0],
+                    poses[i + 1].p[1] - poses[i].p[1],
+                ];
+                let dt = [t[3 * i + 3] - t[3 * i], t[3 * i + 4] - t[3 * i + 1]];
+                let d2 = d[0] * d[0] + d[1] * d[1];
+                num += w * w * (d[0] * dt[0] + d[1] * dt[1]) / d2;
+                den += w * w;
+            }
+            t[3 * n] = -num / den;
         }
         t.iter().all(|v| v.is_finite()).then_some(())
     }
 }
 
+/// The weighted least-squares ln s of the move lengths `lens` ((ln ℓ, 1/σ) per move)
+/// given the poses: Σwᵢ²(ln ℓᵢ − ln|ΔPᵢ|)/Σwᵢ². `None` when two poses coincide. O(n).
+fn log_scale_fit(lens: &[(f64, f64)], poses: &[Pose]) -> Option<f64> {
+    let (mut num, mut den) = (0.0, 0.0);
+    for (i, &(ll, w)) in lens.iter().enumerate() {
+        let (p, q) = (poses.get(i)?.p, poses.get(i + 1)?.p);
+        let d2 = (q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2);
+        if !(d2 > 1e-24) {
+            return None;
+        }
+        num += w * w * (ll - 0.5 * d2.ln());
+        den += w * w;
+    }
+    (den > 0.0).then(|| num / den)
+}
+
+/// A weighted cell of the α quadrature: log mass, C's mean and Cholesky factor, the
+/// cell (centre, width, branch) and its chain's poses.
+struct LCell {
+    lm: f64,
+    c: [f64; 2],
+    chol: [f64; 3],
+    u: f64,
+    width: f64,
+    branch: u64,
+    poses: Vec<Pose>,
+}
+
 impl Core {
+    /// (ln ℓ, 1/σ) of the moves between the first `n` views when every one of them has a
+    /// measured length ([`super::View::move_length`]; σ widened with the noise), else
+    /// nothing. O(n).
+    fn move_lengths(&self, n: usize) -> Vec<(f64, f64)> {
+        let moves: Option<Vec<(f64, f64)>> = self
+            .views
+            .iter()
+            .take(n.saturating_sub(1))
+            .map(|v| {
+                v.move_length
+                    .map(|m| (m.length.ln(), 1.0 / (m.rel_sd * self.widen)))
+            })
+            .collect();
+        match moves {
+            Some(m) if n >= 3 && m.len() + 1 == n => m,
+            _ => Vec::new(),
+        }
+    }
+
     /// The fast method's estimate from the third view on (see the module docs). `draws`
     /// holds the single chain of the measured values. Errors only when no cell has a
     /// finite mass (the caller then uses the chain's own weights).
@@ -605,37 +713,73 @@ impl Core {
             return Err(QmapError::Degenerate("no chain to start from".into()));
         };
         let meas = &d.meas;
-        let k = 3 * n + 2;
         let rot = scene_rotations(self.params.full.scene_angles);
         let alen = d.alpha_len(geo.min_gamma);
-        let mut sl = Slicer::new(n);
+        let mut sl = Slicer::new(n, &self.move_lengths(n));
+        let k = sl.k;
         let mut x = vec![0.0; k];
         let mut pts: Vec<[f64; 2]> = Vec::with_capacity(n + 1);
-        // (log mass, cell index, C mean, C Cholesky)
-        let mut cells: Vec<(f64, usize, [f64; 2], [f64; 3])> = Vec::with_capacity(d.hyps.len());
         let mut buf: Vec<Pose> = Vec::with_capacity(n);
-        for (i, h) in d.hyps.iter().enumerate() {
-            let poses = &d.poses[i * n..(i + 1) * n];
-            if sl
-                .cell_tangent(&mut x, poses, h, meas, &geo, alen, &mut buf)
-                .is_none()
-            {
-                continue;
-            }
-            let Some(s) = sl.slice(&x, meas, sa, sh, fp.laplace_ridge, fp.laplace_iterations)
-            else {
-                continue;
-            };
+        // One cell's log mass, C mean and Cholesky factor (`None`: no finite mass).
+        let mut weigh = |h: &Hyp, poses: &[Pose], buf: &mut Vec<Pose>| -> Option<LCell> {
+            sl.cell_tangent(&mut x, poses, h, meas, &geo, alen, buf)?;
+            let s = sl.slice(&x, meas, sa, sh, fp.laplace_ridge, fp.laplace_iterations)?;
             pts.clear();
             let xs = &sl.xs;
-            pts.extend((0..=n).map(|q| [xs[3 * q], xs[3 * q + 1]]));
+            pts.extend((0..n).map(|q| [xs[3 * q], xs[3 * q + 1]]));
+            pts.push([xs[k - 2], xs[k - 1]]);
             let lprior = match fp.scene_box {
                 Some(wh) => log_scene_prior(&pts, wh, &rot),
                 None => 0.0,
             };
             let lm = d.lw + s.logd + lprior + (h.width * alen).ln();
-            if lm.is_finite() {
-                cells.push((lm, i, [xs[k - 2], xs[k - 1]], s.chol));
+            lm.is_finite().then(|| LCell {
+                lm,
+                c: [xs[k - 2], xs[k - 1]],
+                chol: s.chol,
+                u: h.u,
+                width: h.width,
+                branch: h.branch,
+                poses: poses.to_vec(),
+            })
+        };
+        let mut cells: Vec<LCell> = Vec::with_capacity(d.hyps.len());
+        for (i, h) in d.hyps.iter().enumerate() {
+            if let Some(c) = weigh(h, &d.poses[i * n..(i + 1) * n], &mut buf) {
+                cells.push(c);
+            }
+        }
+        // Refinement on the masses: the heaviest cells split into sub-cells, each
+        // re-chained at its centre (a sub-cell whose chain does not exist has no mass).
+        let f = fp.mass_refine_factor.max(2);
+        let mut sub: Vec<Pose> = Vec::with_capacity(n);
+        for _ in 0..fp.mass_refine_levels {
+            if fp.mass_refine_top == 0 || cells.is_empty() {
+                break;
+            }
+            cells.sort_by(|a, b| b.lm.total_cmp(&a.lm));
+            let top = fp.mass_refine_top.min(cells.len());
+            let split: Vec<LCell> = cells.drain(..top).collect();
+            for c in &split {
+                let w = c.width / f as f64;
+                for j in 0..f {
+                    let u = c.u - 0.5 * c.width + (j as f64 + 0.5) * w;
+                    if !chain(meas, u, c.branch, &geo, &mut sub) {
+                        continue;
+                    }
+                    let h = Hyp {
+                        u,
+                        width: w,
+                        branch: c.branch,
+                        fit: fit_c(&sub, meas, &geo, 1.0),
+                        lprior: 0.0,
+                    };
+                    let poses = std::mem::take(&mut sub);
+                    if let Some(cell) = weigh(&h, &poses, &mut buf) {
+                        cells.push(cell);
+                    }
+                    sub = poses;
+                }
             }
         }
         if cells.is_empty() {
@@ -643,20 +787,21 @@ impl Core {
                 "no cell of the chain has a finite mass".into(),
             ));
         }
-        let best = cells.iter().map(|c| c.0).fold(f64::NEG_INFINITY, f64::max);
+        let best = cells.iter().map(|c| c.lm).fold(f64::NEG_INFINITY, f64::max);
         let mut w = [0.0; NUM_STATES];
         let mut cams = vec![[0.0; NUM_STATES]; n];
         let cs = fp.c_samples.max(1);
         let mut count = 0;
-        for &(lm, i, c, [l11, l21, l22]) in &cells {
-            let wt = (lm - best).exp();
+        for cell in &cells {
+            let wt = (cell.lm - best).exp();
             if !(wt > 1e-12) {
                 continue;
             }
             count += 1;
-            for (q, cam) in d.poses[i * n..(i + 1) * n].iter().zip(cams.iter_mut()) {
+            for (q, cam) in cell.poses.iter().zip(cams.iter_mut()) {
                 cam[classify_frame(q.p[0], q.p[1]).index()] += wt;
             }
+            let (c, [l11, l21, l22]) = (cell.c, cell.chol);
             let per = wt / cs as f64;
             for _ in 0..cs {
                 let z1: f64 = rng.sample(StandardNormal);
@@ -683,7 +828,7 @@ mod tests {
         let geo = core.geo();
         let (sa, sh) = (core.sig_az(), core.sig_hd());
         let alen = d.alpha_len(geo.min_gamma);
-        let mut sl = Slicer::new(n);
+        let mut sl = Slicer::new(n, &[]);
         let mut x = vec![0.0; 3 * n + 2];
         let mut buf = Vec::new();
         let mut out = Vec::new();
@@ -750,7 +895,7 @@ mod tests {
         let n = d.meas.len();
         let geo = core.geo();
         let alen = d.alpha_len(geo.min_gamma);
-        let mut sl = Slicer::new(n);
+        let mut sl = Slicer::new(n, &[]);
         let mut x = vec![0.0; 3 * n + 2];
         let mut buf = Vec::new();
         let mut checked = 0;

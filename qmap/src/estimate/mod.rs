@@ -176,6 +176,27 @@ pub struct View {
     /// Heading ψ of the move to the next pose, in this camera's frame.
     #[serde(default)]
     pub heading: Option<f64>,
+    /// Length of the move to the next pose, where the robot measures it (odometry):
+    /// only the ratios between the moves of one estimator are used, so any unit will do
+    /// if it is the same for every view. Only [`Method::Fast`]'s Laplace weights use it,
+    /// and only when every move of the views has one (see [`MoveLength`]).
+    #[serde(default)]
+    pub move_length: Option<MoveLength>,
+}
+
+/// A measured move length and its relative noise.
+///
+/// The fast method's joint model then holds one more unknown, the scale s from the AB
+/// frame to the unit of the lengths, and one more whitened residual per move:
+/// (ln|Pᵢ₊₁ − Pᵢ| + ln s − ln ℓᵢ)/σᵢ with σᵢ = `rel_sd`. With a flat prior on ln s
+/// this is the same as scoring the ratios of successive moves; it needs two moves
+/// (three views) to say anything.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct MoveLength {
+    /// Length ℓ of the move (> 0).
+    pub length: f64,
+    /// Standard deviation of ln ℓ, i.e. the relative error of the length (> 0).
+    pub rel_sd: f64,
 }
 
 /// Measurement noise (standard deviations, radians).
@@ -457,6 +478,21 @@ impl Core {
                 field: format!("view {idx} heading"),
             });
         }
+        if let Some(ml) = v.move_length {
+            for (name, x) in [("length", ml.length), ("rel_sd", ml.rel_sd)] {
+                if !x.is_finite() {
+                    return Err(QmapError::NonFinite {
+                        field: format!("view {idx} move_length {name}"),
+                    });
+                }
+                if !(x > 0.0) {
+                    return Err(QmapError::InvalidView {
+                        index: idx,
+                        reason: format!("move_length {name} must be positive, got {x}"),
+                    });
+                }
+            }
+        }
         if idx >= MAX_VIEWS {
             return Err(QmapError::InvalidView {
                 index: idx,
@@ -627,6 +663,21 @@ impl TripletEstimator {
             return Err(QmapError::NonFinite {
                 field: format!("view {idx} heading"),
             });
+        }
+        if let Some(ml) = v.move_length {
+            for (name, x) in [("length", ml.length), ("rel_sd", ml.rel_sd)] {
+                if !x.is_finite() {
+                    return Err(QmapError::NonFinite {
+                        field: format!("view {idx} move_length {name}"),
+                    });
+                }
+                if !(x > 0.0) {
+                    return Err(QmapError::InvalidView {
+                        index: idx,
+                        reason: format!("move_length {name} must be positive, got {x}"),
+                    });
+                }
+            }
         }
         if idx >= MAX_VIEWS {
             return Err(QmapError::InvalidView {
@@ -831,6 +882,7 @@ pub fn simulate_views<R: Rng + ?Sized>(
             b: vb,
             c: vc,
             heading,
+            move_length: None,
         });
     }
     Ok(out)

@@ -199,6 +199,17 @@ pub struct FastParams {
     /// Scene prior of the cells' masses (see [`FullParams::scene_box`]); `None`: a flat
     /// prior on positions.
     pub scene_box: Option<[f64; 2]>,
+    /// The α quadrature refined on the Laplace masses themselves: after the cells are
+    /// weighted, the `mass_refine_top` heaviest are split into `mass_refine_factor`
+    /// sub-cells (re-chained at their centres and weighted again), `mass_refine_levels`
+    /// times. The chain's own refinement follows the C bearings only; a posterior the
+    /// other measurements sharpen (move lengths, [`super::MoveLength`]) can be narrower
+    /// than its cells, and one cell's midpoint then decides too much. 0: off.
+    pub mass_refine_top: usize,
+    /// Sub-cells per refined cell (≥ 2 when refining).
+    pub mass_refine_factor: usize,
+    /// Refinement rounds.
+    pub mass_refine_levels: usize,
 }
 
 impl Default for FastParams {
@@ -220,6 +231,9 @@ impl Default for FastParams {
             laplace_iterations: 10,
             c_samples: 4,
             scene_box: Some([1.0, 1.0]),
+            mass_refine_top: 0,
+            mass_refine_factor: 8,
+            mass_refine_levels: 2,
         }
     }
 }
@@ -388,6 +402,15 @@ impl EstimatorParams {
         }
         if f.c_samples == 0 || f.c_samples > 100_000 {
             return bad("fast.c_samples", "must be in 1..=100000");
+        }
+        if f.mass_refine_top > 4096 || f.mass_refine_levels > 8 {
+            return bad(
+                "fast.mass_refine_top",
+                "mass_refine_top must be <= 4096 and mass_refine_levels <= 8",
+            );
+        }
+        if f.mass_refine_top > 0 && !(2..=64).contains(&f.mass_refine_factor) {
+            return bad("fast.mass_refine_factor", "must be in 2..=64 when refining");
         }
         if let Some([w, h]) = f.scene_box
             && !(w > 0.0 && h > 0.0 && w.is_finite() && h.is_finite())

@@ -221,6 +221,7 @@ fn chosen_views(
                 b: p.az[1],
                 c: p.az[2],
                 heading,
+                move_length: None,
             }
         })
         .collect();
