@@ -393,20 +393,29 @@ fn with_move_lengths(views: &[View], poses: &[[f64; 3]], rel_sd: f64) -> Vec<Vie
         .collect()
 }
 
-/// Measured move lengths (exact here, told 2%) sharpen the fast method: over the bench's
-/// noisy scenarios (2°/5°) the mean entropy falls. The mean log score must stay within
-/// 0.1 of the estimate without them. It does not improve: on 150 trials it was −0.96
-/// against −0.93 (at 10% it improves, at 0.5% it is −0.95), so the Laplace slice
-/// approximates a posterior this sharp less well (a known weakness; on the MRCLAM-format
-/// logs the lengths improve every proper score, see `eval::mrclam`).
+/// Mean Brier score Σᵢ (Pᵢ − [i = truth])² of `d` against `truth`.
+fn brier(d: &Dist, truth: qmap::edc::State) -> f64 {
+    (1..=20u8)
+        .map(|k| {
+            let s = qmap::edc::State::new(k).unwrap();
+            (d.p(s) - if s == truth { 1.0 } else { 0.0 }).powi(2)
+        })
+        .sum()
+}
+
+/// Measured move lengths (exact here, told 2%) make the fast method sharper and better:
+/// over 100 of the bench's noisy scenarios (2°/5°) the mean entropy falls and the mean
+/// Brier score improves (0.353 → 0.317 measured). On 1000 scenarios (release build) the
+/// Brier score went 0.431 → 0.381 and the log score −1.11 → −1.00; the log score is
+/// too heavy-tailed to test on 100.
 #[test]
 fn move_lengths_sharpen_fast() {
     let noise = Noise::from_deg(2.0, 5.0);
     let mut refined = EstimatorParams::default();
     refined.fast.chain.first_samples = 512;
     refined.fast.mass_refine_top = 8;
-    let (mut ls0, mut ls1, mut h0, mut h1) = (0.0, 0.0, 0.0, 0.0);
-    let trials = 48;
+    let (mut b0, mut b1, mut h0, mut h1) = (0.0, 0.0, 0.0, 0.0);
+    let trials = 100;
     for t in 0..trials {
         let (a, b, c, poses) = bench_scenario(&BenchConfig::default(), t);
         let mut rng = ChaCha8Rng::seed_from_u64(t as u64);
@@ -415,18 +424,13 @@ fn move_lengths_sharpen_fast() {
         let truth = classify(a, b, c).unwrap();
         let e0 = estimate(&views, Method::Fast, noise, &refined, 1).unwrap();
         let e1 = estimate(&lv, Method::Fast, noise, &refined, 1).unwrap();
-        ls0 += e0.distribution.p(truth).max(1e-6).ln();
-        ls1 += e1.distribution.p(truth).max(1e-6).ln();
+        b0 += brier(&e0.distribution, truth);
+        b1 += brier(&e1.distribution, truth);
         h0 += e0.distribution.entropy();
         h1 += e1.distribution.entropy();
     }
     let n = trials as f64;
-    assert!(
-        ls1 / n > ls0 / n - 0.1,
-        "log score {} vs {}",
-        ls1 / n,
-        ls0 / n
-    );
+    assert!(b1 / n < b0 / n - 0.01, "Brier {} vs {}", b1 / n, b0 / n);
     assert!(h1 < h0, "entropy {h1} vs {h0}");
 }
 
