@@ -87,7 +87,9 @@ def estimate_triplet(
     """P(state of C in the AB frame) from camera views, as ``qexplore triplet estimate``.
 
     ``views``: ``[{"a": φA, "b": φB, "c": φC, "heading": ψ}, ...]`` (radians; ``heading``
-    required on every view but the last). ``method``: ``"full"``, ``"fast"`` or
+    required on every view but the last; optional ``"move_length": {"length": ℓ,
+    "rel_sd": σ}``, the move's measured length, which ``fast`` scores when every move has
+    one). ``method``: ``"full"``, ``"fast"`` or
     ``"baseline"``. Returns ``{"distribution": [20], "map_state", "method",
     "camera_states": [[20], ...], "hypotheses", "views_used", "widened", "fallback", "elapsed_ms"}``, bit-identical to the CLI
     for the same seed (apart from ``elapsed_ms``).

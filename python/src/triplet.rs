@@ -21,7 +21,8 @@ use crate::convert::{
 /// "heading": ψ}`` (or a sequence ``(φA, φB, φC[, ψ])``): the azimuths of A, B, C
 /// (radians, counter-clockwise from the camera's forward axis) and the direction of
 /// the move to the next view in this view's frame (required on every view but the
-/// last). Noise in degrees; ``method`` is ``"full"``, ``"fast"`` or ``"baseline"``;
+/// last); a dict may add ``"move_length": {"length": ℓ, "rel_sd": σ}``, the move's
+/// measured length, which ``fast`` scores when every move has one. Noise in degrees; ``method`` is ``"full"``, ``"fast"`` or ``"baseline"``;
 /// ``params`` the estimator parameters (a dict, as the input file's ``params``).
 ///
 /// Returns the CLI's document as a dict: ``distribution`` (20 floats), ``map_state``,

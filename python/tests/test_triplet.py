@@ -117,3 +117,30 @@ def test_errors_are_the_clis(cli, tmp_path):
         q.estimate_triplet(views, seed=-1)
     with pytest.raises(ValueError, match="params: "):
         q.estimate_triplet(views, params={"fast": 3})
+
+
+def test_move_lengths_as_the_cli(cli, tmp_path):
+    """A view's optional move_length {length, rel_sd} is the CLI's, errors included."""
+    rng = np.random.default_rng(11)
+    lm = rng.uniform(-3, 3, (3, 2))
+    poses = [(-2.0, -4.0, 1.2), (-0.5, -4.2, 1.4), (1.0, -3.9, 1.7), (2.2, -3.5, 1.9)]
+    views = []
+    for i, (x, y, th) in enumerate(poses):
+        az = [wrap(math.atan2(ly - y, lx - x) - th + rng.normal(0, 0.02)) for lx, ly in lm]
+        v = {"a": az[0], "b": az[1], "c": az[2]}
+        if i + 1 < len(poses):
+            nx, ny, _ = poses[i + 1]
+            v["heading"] = wrap(math.atan2(ny - y, nx - x) - th)
+            v["move_length"] = {"length": math.hypot(nx - x, ny - y), "rel_sd": 0.02}
+        views.append(v)
+    path = write_json(tmp_path / "ml.json", {"views": views})
+    want = cli.json(["triplet", "estimate", "--input", path, "--method", "fast"])
+    got = q.estimate_triplet(views, method="fast")
+    assert strip_ms(got) == strip_ms(want)
+    bad = [dict(v) for v in views]
+    bad[1]["move_length"] = {"length": 1.0, "rel_sd": 0.0}
+    path = write_json(tmp_path / "bad.json", {"views": bad})
+    err = cli.error(["triplet", "estimate", "--input", path, "--method", "fast"])
+    assert "move_length" in err
+    with pytest.raises(ValueError, match="move_length"):
+        q.estimate_triplet(bad, method="fast")
