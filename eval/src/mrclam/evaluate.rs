@@ -489,30 +489,25 @@ fn choose_views(
 /// (the error of the pose at `i` cancels); with `Σ` the covariance of the pose at `i + 1`
 /// given the pose at `i` ([`DeadReckoning::relative_cov`]) and `d` the move, its variance
 /// is `uᵀΣu` with `u = (−d_y, d_x)/|d|²` (first order). Without dead reckoning
-/// (ground-truth poses) σψ is `heading_noise_deg`. `O(rows between the first and last
-/// view)`.
+/// (ground-truth poses) σψ is `heading_noise_deg`. `covs` holds Σ per move
+/// ([`move_covs`]; empty without dead reckoning). `O(moves)`.
 fn chain_noise(
     chosen: &[usize],
     views: &[ViewFrame],
-    dr: Option<&DeadReckoning>,
+    covs: &[[[f64; 3]; 3]],
     p: &MrclamParams,
 ) -> Noise {
     let mut var = p.heading_noise_deg.to_radians().powi(2);
-    if let Some(d) = dr
-        && matches!(p.method, MrclamMethod::Fast | MrclamMethod::Full)
-    {
+    if !covs.is_empty() {
         let mut worst = 0.0f64;
-        for w in chosen.windows(2) {
+        for (w, c) in chosen.windows(2).zip(covs) {
             let (a, b) = (&views[w[0]], &views[w[1]]);
             let (dx, dy) = (b.pose[0] - a.pose[0], b.pose[1] - a.pose[1]);
             let r2 = dx * dx + dy * dy;
             if r2 <= 0.0 {
                 continue;
             }
-            let c = d.relative_cov(a.t, b.t, &p.odom);
-            let u = [-dy / r2, dx / r2];
-            let v = u[0] * u[0] * c[0][0] + 2.0 * u[0] * u[1] * c[0][1] + u[1] * u[1] * c[1][1];
-            worst = worst.max(v);
+            worst = worst.max(position_variance(c, [-dy / r2, dx / r2]));
         }
         var += worst;
     }
@@ -522,15 +517,38 @@ fn chain_noise(
     }
 }
 
+/// The covariance of the pose at each next chosen view given the pose at the one before
+/// ([`DeadReckoning::relative_cov`]), for the chain methods with dead reckoning; empty
+/// otherwise. O(rows between the first and last view).
+fn move_covs(
+    chosen: &[usize],
+    views: &[ViewFrame],
+    dr: Option<&DeadReckoning>,
+    p: &MrclamParams,
+) -> Vec<[[f64; 3]; 3]> {
+    match dr {
+        Some(d) if matches!(p.method, MrclamMethod::Fast | MrclamMethod::Full) => chosen
+            .windows(2)
+            .map(|w| d.relative_cov(views[w[0]].t, views[w[1]].t, &p.odom))
+            .collect(),
+        _ => Vec::new(),
+    }
+}
+
+/// `uᵀΣu` over the position block of the pose covariance `c`. O(1).
+fn position_variance(c: &[[f64; 3]; 3], u: [f64; 2]) -> f64 {
+    u[0] * u[0] * c[0][0] + 2.0 * u[0] * u[1] * c[0][1] + u[1] * u[1] * c[1][1]
+}
+
 /// The length of the move from view `a` to view `b` and its relative error: the
-/// dead-reckoned displacement `d`, with variance `d̂ᵀΣd̂` along its direction (`Σ` the
-/// covariance of the pose at `b` given the pose at `a`, [`DeadReckoning::relative_cov`];
-/// zero with ground-truth poses) plus `pose_floor_m`² at each end. `None` for a move of
-/// zero length. O(rows between the two views).
+/// dead-reckoned displacement `d`, with variance `d̂ᵀΣd̂` along its direction (`cov`: Σ
+/// the covariance of the pose at `b` given the pose at `a`, [`move_covs`]; `None`, zero,
+/// with ground-truth poses) plus `pose_floor_m`² at each end. `None` for a move of zero
+/// length. O(1).
 fn move_length(
     a: &ViewFrame,
     b: &ViewFrame,
-    dr: Option<&DeadReckoning>,
+    cov: Option<&[[f64; 3]; 3]>,
     p: &MrclamParams,
 ) -> Option<MoveLength> {
     let (dx, dy) = (b.pose[0] - a.pose[0], b.pose[1] - a.pose[1]);
@@ -538,14 +556,7 @@ fn move_length(
     if len.is_nan() || len <= 1e-9 {
         return None;
     }
-    let along = match dr {
-        Some(d) => {
-            let c = d.relative_cov(a.t, b.t, &p.odom);
-            let u = [dx / len, dy / len];
-            u[0] * u[0] * c[0][0] + 2.0 * u[0] * u[1] * c[0][1] + u[1] * u[1] * c[1][1]
-        }
-        None => 0.0,
-    };
+    let along = cov.map_or(0.0, |c| position_variance(c, [dx / len, dy / len]));
     let sd = (along.max(0.0) + 2.0 * p.pose_floor_m.powi(2)).sqrt();
     (sd > 0.0).then(|| MoveLength {
         length: len,
@@ -572,7 +583,8 @@ fn estimate_triplet(
     p: &MrclamParams,
     seed: u64,
 ) -> Estimated {
-    let noise = chain_noise(chosen, views, dr, p);
+    let covs = move_covs(chosen, views, dr, p);
+    let noise = chain_noise(chosen, views, &covs, p);
     let lengths = p.move_lengths && p.method == MrclamMethod::Fast;
     let vs: Vec<View> = chosen
         .iter()
@@ -591,7 +603,7 @@ fn estimate_triplet(
                 heading,
                 move_length: next
                     .filter(|_| lengths)
-                    .and_then(|w| move_length(v, w, dr, p)),
+                    .and_then(|w| move_length(v, w, covs.get(j), p)),
             }
         })
         .collect();

@@ -664,7 +664,9 @@ fn log_scale_fit(lens: &[(f64, f64)], poses: &[Pose]) -> Option<f64> {
 }
 
 /// A weighted cell of the α quadrature: log mass, C's mean and Cholesky factor, the
-/// cell (centre, width, branch) and its chain's poses.
+/// cell (centre, width, branch) and where its chain's poses are: `at` < H (the chain's
+/// hypotheses) is hypothesis `at` of the draw, beyond that sub-cell `at` − H of the
+/// refinement.
 struct LCell {
     lm: f64,
     c: [f64; 2],
@@ -672,27 +674,23 @@ struct LCell {
     u: f64,
     width: f64,
     branch: u64,
-    poses: Vec<Pose>,
+    at: usize,
 }
 
 impl Core {
     /// (ln ℓ, 1/σ) of the moves between the first `n` views when every one of them has a
     /// measured length ([`super::View::move_length`]; σ widened with the noise), else
-    /// nothing. O(n).
+    /// nothing ([`Slicer::new`] decides whether they are enough). O(n).
     fn move_lengths(&self, n: usize) -> Vec<(f64, f64)> {
-        let moves: Option<Vec<(f64, f64)>> = self
-            .views
+        self.views
             .iter()
             .take(n.saturating_sub(1))
             .map(|v| {
                 v.move_length
                     .map(|m| (m.length.ln(), 1.0 / (m.rel_sd * self.widen)))
             })
-            .collect();
-        match moves {
-            Some(m) if n >= 3 && m.len() + 1 == n => m,
-            _ => Vec::new(),
-        }
+            .collect::<Option<Vec<_>>>()
+            .unwrap_or_default()
     }
 
     /// The fast method's estimate from the third view on (see the module docs). `draws`
@@ -720,8 +718,9 @@ impl Core {
         let mut x = vec![0.0; k];
         let mut pts: Vec<[f64; 2]> = Vec::with_capacity(n + 1);
         let mut buf: Vec<Pose> = Vec::with_capacity(n);
-        // One cell's log mass, C mean and Cholesky factor (`None`: no finite mass).
-        let mut weigh = |h: &Hyp, poses: &[Pose], buf: &mut Vec<Pose>| -> Option<LCell> {
+        // One cell's log mass, C mean and Cholesky factor (`None`: no finite mass); `at`
+        // says where its poses are (see `LCell::at`).
+        let mut weigh = |h: &Hyp, poses: &[Pose], at: usize, buf: &mut Vec<Pose>| {
             sl.cell_tangent(&mut x, poses, h, meas, &geo, alen, buf)?;
             let s = sl.slice(&x, meas, sa, sh, fp.laplace_ridge, fp.laplace_iterations)?;
             pts.clear();
@@ -740,19 +739,22 @@ impl Core {
                 u: h.u,
                 width: h.width,
                 branch: h.branch,
-                poses: poses.to_vec(),
+                at,
             })
         };
         let mut cells: Vec<LCell> = Vec::with_capacity(d.hyps.len());
         for (i, h) in d.hyps.iter().enumerate() {
-            if let Some(c) = weigh(h, &d.poses[i * n..(i + 1) * n], &mut buf) {
+            if let Some(c) = weigh(h, &d.poses[i * n..(i + 1) * n], i, &mut buf) {
                 cells.push(c);
             }
         }
         // Refinement on the masses: the heaviest cells split into sub-cells, each
         // re-chained at its centre (a sub-cell whose chain does not exist has no mass).
         let f = fp.mass_refine_factor.max(2);
+        let nh = d.hyps.len();
         let mut sub: Vec<Pose> = Vec::with_capacity(n);
+        // The sub-cells' poses, n per sub-cell, in the order `at` − nh.
+        let mut extra: Vec<Pose> = Vec::new();
         for _ in 0..fp.mass_refine_levels {
             if fp.mass_refine_top == 0 || cells.is_empty() {
                 break;
@@ -774,11 +776,12 @@ impl Core {
                         fit: fit_c(&sub, meas, &geo, 1.0),
                         lprior: 0.0,
                     };
-                    let poses = std::mem::take(&mut sub);
-                    if let Some(cell) = weigh(&h, &poses, &mut buf) {
-                        cells.push(cell);
+                    let start = extra.len();
+                    extra.extend_from_slice(&sub);
+                    match weigh(&h, &extra[start..], nh + start / n, &mut buf) {
+                        Some(cell) => cells.push(cell),
+                        None => extra.truncate(start),
                     }
-                    sub = poses;
                 }
             }
         }
@@ -798,7 +801,12 @@ impl Core {
                 continue;
             }
             count += 1;
-            for (q, cam) in cell.poses.iter().zip(cams.iter_mut()) {
+            let poses = if cell.at < nh {
+                &d.poses[cell.at * n..(cell.at + 1) * n]
+            } else {
+                &extra[(cell.at - nh) * n..(cell.at - nh + 1) * n]
+            };
+            for (q, cam) in poses.iter().zip(cams.iter_mut()) {
                 cam[classify_frame(q.p[0], q.p[1]).index()] += wt;
             }
             let (c, [l11, l21, l22]) = (cell.c, cell.chol);

@@ -162,6 +162,41 @@ use tree::TreeHyp;
 /// Maximum number of views one estimator accepts (branch labels are 64-bit).
 pub const MAX_VIEWS: usize = 64;
 
+/// The fields of view `idx` on their own: finite azimuths and heading, a move length and
+/// its relative error finite and positive. O(1).
+fn check_view(v: &View, idx: usize) -> Result<(), QmapError> {
+    for (name, x) in [("a", v.a), ("b", v.b), ("c", v.c)] {
+        if !x.is_finite() {
+            return Err(QmapError::NonFinite {
+                field: format!("view {idx} azimuth {name}"),
+            });
+        }
+    }
+    if let Some(h) = v.heading
+        && !h.is_finite()
+    {
+        return Err(QmapError::NonFinite {
+            field: format!("view {idx} heading"),
+        });
+    }
+    if let Some(ml) = v.move_length {
+        for (name, x) in [("length", ml.length), ("rel_sd", ml.rel_sd)] {
+            if !x.is_finite() {
+                return Err(QmapError::NonFinite {
+                    field: format!("view {idx} move_length {name}"),
+                });
+            }
+            if !(x > 0.0) {
+                return Err(QmapError::InvalidView {
+                    index: idx,
+                    reason: format!("move_length {name} must be positive, got {x}"),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
 /// One camera view of a triplet: azimuths of A, B, C (radians, counter-clockwise from
 /// the camera's forward axis) and the heading of the move to the next pose in this
 /// camera's frame (`None` on the last view, or until the move is known).
@@ -464,35 +499,7 @@ impl Core {
     /// explain ([`QmapError::Degenerate`]).
     fn add_view(&mut self, v: View) -> Result<&Estimate, QmapError> {
         let idx = self.views.len();
-        for (name, x) in [("a", v.a), ("b", v.b), ("c", v.c)] {
-            if !x.is_finite() {
-                return Err(QmapError::NonFinite {
-                    field: format!("view {idx} azimuth {name}"),
-                });
-            }
-        }
-        if let Some(h) = v.heading
-            && !h.is_finite()
-        {
-            return Err(QmapError::NonFinite {
-                field: format!("view {idx} heading"),
-            });
-        }
-        if let Some(ml) = v.move_length {
-            for (name, x) in [("length", ml.length), ("rel_sd", ml.rel_sd)] {
-                if !x.is_finite() {
-                    return Err(QmapError::NonFinite {
-                        field: format!("view {idx} move_length {name}"),
-                    });
-                }
-                if !(x > 0.0) {
-                    return Err(QmapError::InvalidView {
-                        index: idx,
-                        reason: format!("move_length {name} must be positive, got {x}"),
-                    });
-                }
-            }
-        }
+        check_view(&v, idx)?;
         if idx >= MAX_VIEWS {
             return Err(QmapError::InvalidView {
                 index: idx,
@@ -650,35 +657,7 @@ impl TripletEstimator {
     /// broader answer instead (see the module docs, "Fallbacks").
     pub fn add_view(&mut self, v: View) -> Result<&Estimate, QmapError> {
         let idx = self.views.len();
-        for (name, x) in [("a", v.a), ("b", v.b), ("c", v.c)] {
-            if !x.is_finite() {
-                return Err(QmapError::NonFinite {
-                    field: format!("view {idx} azimuth {name}"),
-                });
-            }
-        }
-        if let Some(h) = v.heading
-            && !h.is_finite()
-        {
-            return Err(QmapError::NonFinite {
-                field: format!("view {idx} heading"),
-            });
-        }
-        if let Some(ml) = v.move_length {
-            for (name, x) in [("length", ml.length), ("rel_sd", ml.rel_sd)] {
-                if !x.is_finite() {
-                    return Err(QmapError::NonFinite {
-                        field: format!("view {idx} move_length {name}"),
-                    });
-                }
-                if !(x > 0.0) {
-                    return Err(QmapError::InvalidView {
-                        index: idx,
-                        reason: format!("move_length {name} must be positive, got {x}"),
-                    });
-                }
-            }
-        }
+        check_view(&v, idx)?;
         if idx >= MAX_VIEWS {
             return Err(QmapError::InvalidView {
                 index: idx,
