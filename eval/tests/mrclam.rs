@@ -126,6 +126,52 @@ fn evaluation_is_deterministic_and_uniform_scores_as_uniform() {
     );
 }
 
+/// `fast` gets each move's own heading sd (between the parameter's floor and the chain's
+/// noise, the largest) and reports its fit; without `move_heading_sd`, no view has one.
+#[test]
+fn fast_gets_each_moves_own_heading_sd_and_reports_its_fit() {
+    let ds = Dataset::open(&fixture()).unwrap();
+    let log = ds.robot(1).unwrap();
+    let p = MrclamParams {
+        method: MrclamMethod::Fast,
+        ..MrclamParams::default()
+    };
+    let r = evaluate(&ds, &log, &p).unwrap();
+    assert!(!r.per_triplet.is_empty());
+    let floor = p.heading_noise_deg.to_radians();
+    let mut below_max = 0;
+    for t in &r.per_triplet {
+        let max = t.heading_noise_deg.to_radians();
+        let (last, moves) = t.input.split_last().unwrap();
+        assert!(last.heading_sd.is_none());
+        for v in moves {
+            let sd = v.heading_sd.expect("every move has its own sd");
+            assert!(
+                sd >= floor - 1e-12 && sd <= max + 1e-12,
+                "{sd} not in [{floor}, {max}]"
+            );
+            if sd < max - 1e-9 {
+                below_max += 1;
+            }
+        }
+        if t.p.is_some() && t.views >= 3 {
+            let fit = t.fit.expect("fast reports its fit");
+            assert!(fit.temper >= 1.0 && fit.chi2 >= 0.0);
+        }
+    }
+    assert!(below_max > 0);
+    let off = MrclamParams {
+        move_heading_sd: false,
+        ..p
+    };
+    let r = evaluate(&ds, &log, &off).unwrap();
+    assert!(
+        r.per_triplet
+            .iter()
+            .all(|t| t.input.iter().all(|v| v.heading_sd.is_none()))
+    );
+}
+
 #[test]
 fn a_longer_synthetic_log_meets_the_seed_table_with_the_posed_estimator() {
     let dir = scratch("long");

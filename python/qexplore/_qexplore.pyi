@@ -89,9 +89,11 @@ def estimate_triplet(
     ``views``: ``[{"a": φA, "b": φB, "c": φC, "heading": ψ}, ...]`` (radians; ``heading``
     required on every view but the last; optional ``"move_length": {"length": ℓ,
     "rel_sd": σ}``, the move's measured length, which ``fast`` scores when every move has
-    one). ``method``: ``"full"``, ``"fast"`` or
+    one; optional ``"heading_sd": σ``, the standard deviation of this view's ``heading``,
+    which ``fast`` uses when every move has one). ``method``: ``"full"``, ``"fast"`` or
     ``"baseline"``. Returns ``{"distribution": [20], "map_state", "method",
-    "camera_states": [[20], ...], "hypotheses", "views_used", "widened", "fallback", "elapsed_ms"}``, bit-identical to the CLI
+    "camera_states": [[20], ...], "hypotheses", "views_used", "widened", "fallback", "fit",
+    "elapsed_ms"}`` (``fit``: ``fast``'s ``{"chi2", "dof", "temper"}``, else ``None``), bit-identical to the CLI
     for the same seed (apart from ``elapsed_ms``).
     """
 

@@ -22,12 +22,15 @@ use crate::convert::{
 /// (radians, counter-clockwise from the camera's forward axis) and the direction of
 /// the move to the next view in this view's frame (required on every view but the
 /// last); a dict may add ``"move_length": {"length": ℓ, "rel_sd": σ}``, the move's
-/// measured length, which ``fast`` scores when every move has one. Noise in degrees; ``method`` is ``"full"``, ``"fast"`` or ``"baseline"``;
+/// measured length, which ``fast`` scores when every move has one, and ``"heading_sd": σ``,
+/// the standard deviation of its ``heading``, which ``fast`` uses when every move has one.
+/// Noise in degrees; ``method`` is ``"full"``, ``"fast"`` or ``"baseline"``;
 /// ``params`` the estimator parameters (a dict, as the input file's ``params``).
 ///
 /// Returns the CLI's document as a dict: ``distribution`` (20 floats), ``map_state``,
 /// ``method``, ``camera_states`` (one list of 20 per view), ``hypotheses``,
-/// ``views_used``, ``widened``, ``fallback``, ``elapsed_ms``. The same seed gives bit-identical numbers to the CLI. Releases the
+/// ``views_used``, ``widened``, ``fallback``, ``fit`` (``fast``'s ``{"chi2", "dof",
+/// "temper"}``, else ``None``), ``elapsed_ms``. The same seed gives bit-identical numbers to the CLI. Releases the
 /// GIL while estimating.
 #[pyfunction]
 #[pyo3(
@@ -65,6 +68,7 @@ pub fn estimate_triplet<'py>(
                     c,
                     heading: None,
                     move_length: None,
+                    heading_sd: None,
                 }),
                 ([4], &[a, b, c, h]) => vs.push(View {
                     a,
@@ -72,6 +76,7 @@ pub fn estimate_triplet<'py>(
                     c,
                     heading: Some(h),
                     move_length: None,
+                    heading_sd: None,
                 }),
                 (shape, _) => {
                     return Err(bad(format!(

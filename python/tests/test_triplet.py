@@ -144,3 +144,32 @@ def test_move_lengths_as_the_cli(cli, tmp_path):
     assert "move_length" in err
     with pytest.raises(ValueError, match="move_length"):
         q.estimate_triplet(bad, method="fast")
+
+
+def test_heading_sds_as_the_cli(cli, tmp_path):
+    """A view's optional heading_sd is the CLI's, errors included; fast reports its fit."""
+    rng = np.random.default_rng(12)
+    lm = rng.uniform(-3, 3, (3, 2))
+    poses = [(-2.0, -4.0, 1.2), (-0.5, -4.2, 1.4), (1.0, -3.9, 1.7), (2.2, -3.5, 1.9)]
+    views = []
+    for i, (x, y, th) in enumerate(poses):
+        az = [wrap(math.atan2(ly - y, lx - x) - th + rng.normal(0, 0.02)) for lx, ly in lm]
+        v = {"a": az[0], "b": az[1], "c": az[2]}
+        if i + 1 < len(poses):
+            nx, ny, _ = poses[i + 1]
+            v["heading"] = wrap(math.atan2(ny - y, nx - x) - th)
+            v["heading_sd"] = 0.03 * (i + 1)
+        views.append(v)
+    path = write_json(tmp_path / "hs.json", {"views": views})
+    want = cli.json(["triplet", "estimate", "--input", path, "--method", "fast"])
+    got = q.estimate_triplet(views, method="fast")
+    assert strip_ms(got) == strip_ms(want)
+    assert got["fit"]["dof"] == 1 and got["fit"]["temper"] >= 1.0
+    assert q.estimate_triplet(views, method="baseline")["fit"] is None
+    bad = [dict(v) for v in views]
+    bad[0]["heading_sd"] = -1.0
+    path = write_json(tmp_path / "bad.json", {"views": bad})
+    err = cli.error(["triplet", "estimate", "--input", path, "--method", "fast"])
+    assert "heading_sd" in err
+    with pytest.raises(ValueError, match="heading_sd"):
+        q.estimate_triplet(bad, method="fast")

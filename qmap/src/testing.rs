@@ -288,6 +288,7 @@ pub fn check_estimator_symmetry<E: std::fmt::Display>(
             c: -v.c,
             heading: v.heading.map(|h| -h),
             move_length: v.move_length,
+            heading_sd: v.heading_sd,
         })
         .collect();
     let swapped: Vec<View> = views

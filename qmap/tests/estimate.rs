@@ -52,6 +52,7 @@ fn degenerate_cases() -> Vec<Vec<View>> {
         c,
         heading: h,
         move_length: None,
+        heading_sd: None,
     };
     vec![
         // camera on the line AB (A and B in the same direction), every view
@@ -226,6 +227,7 @@ fn bad_views_are_errors_and_leave_estimator_unchanged() {
         c: 0.0,
         heading: None,
         move_length: None,
+        heading_sd: None,
     };
     assert!(est.add_view(bad).is_err());
     assert_eq!(est.views().len(), 0);
@@ -235,6 +237,7 @@ fn bad_views_are_errors_and_leave_estimator_unchanged() {
     let first = View {
         heading: None,
         move_length: None,
+        heading_sd: None,
         ..views[0]
     };
     est.add_view(first).unwrap();
@@ -451,6 +454,7 @@ fn bad_move_lengths_are_errors() {
             c: 0.0,
             heading: Some(0.0),
             move_length: Some(MoveLength { length, rel_sd }),
+            heading_sd: None,
         };
         let e = est.add_view(v).unwrap_err();
         assert!(e.to_string().contains("move_length"), "{e}");
@@ -460,4 +464,136 @@ fn bad_move_lengths_are_errors() {
     p.fast.mass_refine_top = 4;
     p.fast.mass_refine_factor = 1;
     assert!(TripletEstimator::new(Method::Fast, noise, p, 0).is_err());
+}
+
+/// `views` with every move's own heading standard deviation set to `sd` (radians).
+fn with_heading_sds(views: &[View], sd: f64) -> Vec<View> {
+    let n = views.len();
+    views
+        .iter()
+        .enumerate()
+        .map(|(i, v)| View {
+            heading_sd: (i + 1 < n).then_some(sd),
+            ..*v
+        })
+        .collect()
+}
+
+/// A per-move heading sd equal to the heading noise is the same model: the estimate is
+/// the same, number for number.
+#[test]
+fn heading_sds_equal_to_the_noise_change_nothing() {
+    let noise = Noise::from_deg(2.0, 5.0);
+    let cfg = BenchConfig {
+        views: 5,
+        ..BenchConfig::default()
+    };
+    let p = EstimatorParams::default();
+    for t in 0..6 {
+        let (a, b, c, poses) = bench_scenario(&cfg, t);
+        let mut rng = ChaCha8Rng::seed_from_u64(t as u64);
+        let views = simulate_views(a, b, c, &poses, noise, &mut rng).unwrap();
+        let same = with_heading_sds(&views, noise.heading);
+        let e0 = estimate(&views, Method::Fast, noise, &p, 3).unwrap();
+        let e1 = estimate(&same, Method::Fast, noise, &p, 3).unwrap();
+        assert_eq!(e0.distribution, e1.distribution, "trial {t}");
+        // and a wider sd on every move widens the posterior
+        let wide = with_heading_sds(&views, 3.0 * noise.heading);
+        let e2 = estimate(&wide, Method::Fast, noise, &p, 3).unwrap();
+        assert_ne!(e0.distribution, e2.distribution, "trial {t}");
+    }
+}
+
+#[test]
+fn bad_heading_sds_are_errors() {
+    let noise = Noise::from_deg(2.0, 5.0);
+    let mut est =
+        TripletEstimator::new(Method::Fast, noise, EstimatorParams::default(), 0).unwrap();
+    for sd in [0.0, -0.1, f64::NAN, f64::INFINITY] {
+        let v = View {
+            a: 0.1,
+            b: -0.1,
+            c: 0.0,
+            heading: Some(0.0),
+            move_length: None,
+            heading_sd: Some(sd),
+        };
+        let e = est.add_view(v).unwrap_err();
+        assert!(e.to_string().contains("heading_sd"), "{sd}: {e}");
+        assert_eq!(est.views().len(), 0);
+    }
+}
+
+/// The fit's degrees of freedom are m − k: 4n − 1 measurements against 3n + 2
+/// unknowns, and with move lengths n − 1 more measurements and one more unknown.
+#[test]
+fn the_fit_counts_degrees_of_freedom() {
+    let noise = Noise::from_deg(2.0, 5.0);
+    let p = EstimatorParams::default();
+    for n in [3usize, 5, 8] {
+        let cfg = BenchConfig {
+            views: n,
+            ..BenchConfig::default()
+        };
+        let (a, b, c, poses) = bench_scenario(&cfg, 1);
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let views = simulate_views(a, b, c, &poses, noise, &mut rng).unwrap();
+        let e = estimate(&views, Method::Fast, noise, &p, 1).unwrap();
+        let fit = e.fit.expect("fast reports its fit");
+        assert_eq!(fit.dof, n - 3);
+        assert!(fit.chi2.is_finite() && fit.chi2 >= 0.0 && fit.temper >= 1.0);
+        let lv = with_move_lengths(&views, &poses, 0.02);
+        let e = estimate(&lv, Method::Fast, noise, &p, 1).unwrap();
+        assert_eq!(e.fit.unwrap().dof, 2 * n - 5);
+        let b = estimate(&views, Method::Baseline, noise, &p, 1).unwrap();
+        assert!(b.fit.is_none());
+    }
+}
+
+/// Views noisier than the estimator is told (4°/10° against 2°/5°): tempering by the fit
+/// (`fast.temper`, the default) improves the mean Brier and log scores over 60 bench
+/// scenarios of 6 views.
+#[test]
+fn tempering_helps_when_the_noise_is_understated() {
+    let told = Noise::from_deg(2.0, 5.0);
+    let actual = Noise::from_deg(4.0, 10.0);
+    let cfg = BenchConfig {
+        views: 6,
+        ..BenchConfig::default()
+    };
+    let on = EstimatorParams::default();
+    assert!(on.fast.temper);
+    let mut off = on;
+    off.fast.temper = false;
+    let (mut b0, mut b1, mut l0, mut l1) = (0.0, 0.0, 0.0, 0.0);
+    let mut tempered = 0;
+    let trials = 60;
+    for t in 0..trials {
+        let (a, b, c, poses) = bench_scenario(&cfg, t);
+        let mut rng = ChaCha8Rng::seed_from_u64(100 + t as u64);
+        let views = simulate_views(a, b, c, &poses, actual, &mut rng).unwrap();
+        let truth = classify(a, b, c).unwrap();
+        let e0 = estimate(&views, Method::Fast, told, &off, 1).unwrap();
+        let e1 = estimate(&views, Method::Fast, told, &on, 1).unwrap();
+        assert_eq!(e0.fit.unwrap().temper, 1.0);
+        if e1.fit.unwrap().temper > 1.0 {
+            tempered += 1;
+        }
+        b0 += brier(&e0.distribution, truth);
+        b1 += brier(&e1.distribution, truth);
+        l0 += qmap::metrics::log_score(&e0.distribution, truth);
+        l1 += qmap::metrics::log_score(&e1.distribution, truth);
+    }
+    let n = trials as f64;
+    eprintln!(
+        "tempered {tempered}/{trials}: Brier {:.3} -> {:.3}, log score {:.3} -> {:.3}",
+        b0 / n,
+        b1 / n,
+        l0 / n,
+        l1 / n
+    );
+    assert!(tempered > trials / 3, "tempered {tempered} of {trials}");
+    // measured 0.652 -> 0.546 and -2.29 -> -1.18
+    assert!(b1 / n < b0 / n - 0.03, "Brier {} vs {}", b1 / n, b0 / n);
+    assert!(l1 / n > l0 / n + 0.3, "log score {} vs {}", l1 / n, l0 / n);
 }

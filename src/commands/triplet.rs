@@ -60,6 +60,9 @@ pub struct TripletOutput {
     pub widened: bool,
     /// `null`, `"widened"`, `"fewer_views"` or `"prior"`.
     pub fallback: Option<qmap::estimate::Fallback>,
+    /// `fast`'s fit of the joint model (`{"chi2", "dof", "temper"}`, see
+    /// [`qmap::estimate::Fit`]); `null` for the other methods and before three views.
+    pub fit: Option<qmap::estimate::Fit>,
     /// Wall time of the estimation (ms).
     pub elapsed_ms: f64,
 }
@@ -123,6 +126,7 @@ pub fn estimate_triplet(
         views_used: e.views_used,
         widened: e.widened,
         fallback: e.fallback,
+        fit: e.fit,
         elapsed_ms,
     })
 }

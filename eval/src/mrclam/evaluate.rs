@@ -152,6 +152,11 @@ pub struct MrclamParams {
     /// error the odometry noise model `odom` gives the move along its direction plus
     /// `pose_floor_m` at each end. Off: the seed's model, directions of the moves only.
     pub move_lengths: bool,
+    /// `fast` also gets each move's own heading standard deviation
+    /// ([`qmap::estimate::View::heading_sd`]): `heading_noise_deg` plus, in quadrature,
+    /// that move's direction deviation under `odom`. Off: every move gets the chain's
+    /// heading noise, the largest of them.
+    pub move_heading_sd: bool,
     /// Parameters of the chain methods' estimator; the default is
     /// [`mrclam_estimator`].
     pub estimator: EstimatorParams,
@@ -185,6 +190,7 @@ impl Default for MrclamParams {
             min_baseline_m: None,
             max_heading_sd_deg: 8.0,
             move_lengths: true,
+            move_heading_sd: true,
             estimator: mrclam_estimator(),
             odom: EXPORT_ODOM,
             pose_floor_m: 0.01,
@@ -390,6 +396,9 @@ pub struct TripletResult {
     pub fallback: Option<qmap::estimate::Fallback>,
     /// The heading noise the estimator assumed (degrees; see `MrclamParams`).
     pub heading_noise_deg: f64,
+    /// `fast`'s fit of the joint model ([`qmap::estimate::Fit`]); `None` for the other
+    /// methods and before the third view.
+    pub fit: Option<qmap::estimate::Fit>,
     /// The views as the estimator got them (azimuths of A, B, C and the heading of the
     /// move to the next view, camera frame, radians): the input of `qexplore triplet
     /// estimate`.
@@ -498,23 +507,24 @@ fn chain_noise(
     p: &MrclamParams,
 ) -> Noise {
     let mut var = p.heading_noise_deg.to_radians().powi(2);
-    if !covs.is_empty() {
-        let mut worst = 0.0f64;
-        for (w, c) in chosen.windows(2).zip(covs) {
-            let (a, b) = (&views[w[0]], &views[w[1]]);
-            let (dx, dy) = (b.pose[0] - a.pose[0], b.pose[1] - a.pose[1]);
-            let r2 = dx * dx + dy * dy;
-            if r2 <= 0.0 {
-                continue;
-            }
-            worst = worst.max(position_variance(c, [-dy / r2, dx / r2]));
-        }
-        var += worst;
-    }
+    let worst = chosen
+        .windows(2)
+        .zip(covs)
+        .filter_map(|(w, c)| direction_variance(&views[w[0]], &views[w[1]], c))
+        .fold(0.0f64, f64::max);
+    var += worst;
     Noise {
         azimuth: p.azimuth_noise_deg.to_radians(),
         heading: var.sqrt(),
     }
+}
+
+/// The variance of the direction of the move from `a` to `b` (rad²) under the
+/// covariance `cov` of `b` given `a`; `None` when the two poses coincide. O(1).
+fn direction_variance(a: &ViewFrame, b: &ViewFrame, cov: &[[f64; 3]; 3]) -> Option<f64> {
+    let (dx, dy) = (b.pose[0] - a.pose[0], b.pose[1] - a.pose[1]);
+    let r2 = dx * dx + dy * dy;
+    (r2 > 0.0).then(|| position_variance(cov, [-dy / r2, dx / r2]))
 }
 
 /// The covariance of the pose at each next chosen view given the pose at the one before
@@ -572,6 +582,8 @@ struct Estimated {
     heading_noise_deg: f64,
     /// The distribution and the chain's fallback; `None` when the estimator refused.
     result: Option<(Dist, Option<qmap::estimate::Fallback>)>,
+    /// `fast`'s fit of the joint model.
+    fit: Option<qmap::estimate::Fit>,
 }
 
 /// Estimate one triplet from its chosen views.
@@ -586,6 +598,8 @@ fn estimate_triplet(
     let covs = move_covs(chosen, views, dr, p);
     let noise = chain_noise(chosen, views, &covs, p);
     let lengths = p.move_lengths && p.method == MrclamMethod::Fast;
+    let own_sd = p.move_heading_sd && p.method == MrclamMethod::Fast;
+    let base_var = p.heading_noise_deg.to_radians().powi(2);
     let vs: Vec<View> = chosen
         .iter()
         .enumerate()
@@ -604,6 +618,12 @@ fn estimate_triplet(
                 move_length: next
                     .filter(|_| lengths)
                     .and_then(|w| move_length(v, w, covs.get(j), p)),
+                heading_sd: next
+                    .filter(|_| own_sd)
+                    .zip(covs.get(j))
+                    .and_then(|(w, c)| direction_variance(v, w, c))
+                    .map(|dv| (base_var + dv).sqrt())
+                    .filter(|sd| *sd > 0.0),
             }
         })
         .collect();
@@ -614,13 +634,12 @@ fn estimate_triplet(
             } else {
                 ChainMethod::Full
             };
-            let e = qmap::estimate::estimate(&vs, m, noise, &p.estimator, seed)
-                .ok()
-                .map(|e| (e.distribution, e.fallback));
+            let e = qmap::estimate::estimate(&vs, m, noise, &p.estimator, seed).ok();
             Estimated {
                 views: vs,
                 heading_noise_deg: noise.heading.to_degrees(),
-                result: e,
+                fit: e.as_ref().and_then(|e| e.fit),
+                result: e.map(|e| (e.distribution, e.fallback)),
             }
         }
         MrclamMethod::Posed => {
@@ -662,6 +681,7 @@ fn estimate_triplet(
                 views: vs,
                 heading_noise_deg: noise.heading.to_degrees(),
                 result: e,
+                fit: None,
             }
         }
     }
@@ -803,6 +823,7 @@ pub fn evaluate(
             truth: g.number(),
             fallback: e.as_ref().and_then(|e| e.1),
             heading_noise_deg: est.heading_noise_deg,
+            fit: est.fit,
             input: est.views.clone(),
         });
     }

@@ -85,6 +85,7 @@ impl Core {
             views_used: (0..bv.len()).collect(),
             widened: false,
             fallback: None,
+            fit: None,
         })
     }
 }

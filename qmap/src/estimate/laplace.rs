@@ -44,6 +44,22 @@
 //! the chain instead: the intersection formula is singular where the ray touches the
 //! locus, and near there it can give such cells a spuriously large factor |t|.
 //!
+//! **Per-move heading noise.** A move's heading ψᵢ is whitened by its own σψ,ᵢ when
+//! every move has one ([`super::View::heading_sd`]: dead reckoning knows how uncertain
+//! each move is); the chain's tolerance still uses the one σψ of [`super::Noise`].
+//!
+//! **Tempering by the fit** ([`super::FastParams::temper`]). The best cell's χ² (the
+//! smallest χ²⊥ over the cells: the joint model's best explanation of all m measurements
+//! by its k unknowns) should be about m − k if the noise model holds. When it is larger,
+//! the views are noisier than the model says (drift, a wrong noise figure) or the chain
+//! missed the joint mode; the posterior is then tempered by the Birge ratio
+//! τ = max(1, χ²/(m − k)), i.e. every noise variance is multiplied by τ. The slice modes
+//! do not move, χ²⊥ becomes χ²⊥/τ, C's covariance τ times larger, and the determinants
+//! change by a factor common to all cells. The fit and τ are reported as
+//! [`super::Fit`]. Without tempering, views the model cannot explain sharpen a wrong
+//! mode: on synthetic MRCLAM logs the confidently wrong estimates had χ²/(m − k) of
+//! 14–290 against a median of 0.55 for the confidently right ones.
+//!
 //! Complexity: O(H·(1 + I)·(m·25 + k³)) for H cells and I iterations taken (the Jacobian
 //! has at most 5 entries per row), plus O(H·c_samples).
 
@@ -78,6 +94,9 @@ struct Slicer {
     /// Per move with a measured length: (ln ℓ, 1/σ); empty when the lengths are not
     /// used. With lengths, the unknown ln s is at index 3n (before C).
     lens: Vec<(f64, f64)>,
+    /// Per move the standard deviation of its heading, where every move has its own
+    /// ([`super::View::heading_sd`]); empty: the heading noise of every move.
+    hsd: Vec<f64>,
     /// Sparse Jacobian rows.
     rows: Vec<Row>,
     /// k × k information, then its Cholesky factor (lower, row-major).
@@ -99,6 +118,8 @@ struct Slicer {
 struct Slice {
     logd: f64,
     chol: [f64; 3],
+    /// χ²⊥ at the slice's mode.
+    chi2: f64,
 }
 
 /// Cholesky factor of the k × k matrix `h` + ridge·I in place (row-major lower
@@ -199,9 +220,14 @@ fn factor_solve_fixed<const K: usize>(
 impl Slicer {
     /// Buffers for `n` views; `lens` holds (ln ℓ, 1/σ) for each of the n − 1 moves, or
     /// nothing (the lengths unused).
-    fn new(n: usize, lens: &[(f64, f64)]) -> Slicer {
+    fn new(n: usize, lens: &[(f64, f64)], hsd: &[f64]) -> Slicer {
         let lens = if n >= 3 && lens.len() + 1 == n {
             lens.to_vec()
+        } else {
+            Vec::new()
+        };
+        let hsd = if hsd.len() + 1 == n {
+            hsd.to_vec()
         } else {
             Vec::new()
         };
@@ -209,6 +235,7 @@ impl Slicer {
         Slicer {
             k,
             lens,
+            hsd,
             rows: Vec::with_capacity(5 * n),
             h: vec![0.0; k * k],
             g: vec![0.0; k],
@@ -259,6 +286,7 @@ impl Slicer {
             ];
             self.rows.push((e, 5, res));
             if i + 1 < n {
+                let sh = self.hsd.get(i).copied().unwrap_or(sh);
                 let q = [x[3 * i + 3], x[3 * i + 4]];
                 let (b, dp) = bearing(p, q)?;
                 let res = wrap_angle(m.psi - b + th) / sh;
@@ -459,6 +487,7 @@ impl Slicer {
         (logd.is_finite() && self.xs.iter().all(|v| v.is_finite())).then_some(Slice {
             logd,
             chol: [l11, l21, l22],
+            chi2,
         })
     }
 
@@ -669,12 +698,35 @@ fn log_scale_fit(lens: &[(f64, f64)], poses: &[Pose]) -> Option<f64> {
 /// refinement.
 struct LCell {
     lm: f64,
+    chi2: f64,
     c: [f64; 2],
     chol: [f64; 3],
     u: f64,
     width: f64,
     branch: u64,
     at: usize,
+}
+
+impl LCell {
+    /// The cell under every noise width inflated by √τ: χ² scales by 1/τ (the slice's
+    /// mode is the same, the determinants change by a factor common to all cells) and
+    /// C's covariance by τ. O(1).
+    fn temper(&mut self, tau: f64) {
+        self.lm += 0.5 * self.chi2 * (1.0 - 1.0 / tau);
+        self.chi2 /= tau;
+        let r = tau.sqrt();
+        self.chol.iter_mut().for_each(|v| *v *= r);
+    }
+}
+
+/// The tempering factor of [`super::FastParams::temper`] from the joint model's best
+/// fit χ² (the smallest over the cells) on `dof` = m − k degrees of freedom: the Birge
+/// ratio max(1, χ²/dof); 1 without a degree of freedom. O(1).
+fn temper_factor(chi2: f64, dof: usize) -> f64 {
+    if dof == 0 || !chi2.is_finite() {
+        return 1.0;
+    }
+    (chi2 / dof as f64).max(1.0)
 }
 
 impl Core {
@@ -689,6 +741,19 @@ impl Core {
                 v.move_length
                     .map(|m| (m.length.ln(), 1.0 / (m.rel_sd * self.widen)))
             })
+            .collect::<Option<Vec<_>>>()
+            .unwrap_or_default()
+    }
+
+    /// The heading standard deviation of each move between the first `n` views when
+    /// every one of them has its own ([`super::View::heading_sd`], floored and widened as
+    /// the heading noise), else nothing. O(n).
+    fn heading_sds(&self, n: usize) -> Vec<f64> {
+        let floor = self.params.geometry.min_sigma_deg.to_radians();
+        self.views
+            .iter()
+            .take(n.saturating_sub(1))
+            .map(|v| v.heading_sd.map(|sd| self.widen * sd.max(floor)))
             .collect::<Option<Vec<_>>>()
             .unwrap_or_default()
     }
@@ -713,8 +778,10 @@ impl Core {
         let meas = &d.meas;
         let rot = scene_rotations(self.params.full.scene_angles);
         let alen = d.alpha_len(geo.min_gamma);
-        let mut sl = Slicer::new(n, &self.move_lengths(n));
+        let mut sl = Slicer::new(n, &self.move_lengths(n), &self.heading_sds(n));
         let k = sl.k;
+        // whitened residuals: 3 azimuths per view, a heading per move, the move lengths
+        let m = 4 * n - 1 + sl.lens.len();
         let mut x = vec![0.0; k];
         let mut pts: Vec<[f64; 2]> = Vec::with_capacity(n + 1);
         let mut buf: Vec<Pose> = Vec::with_capacity(n);
@@ -734,6 +801,7 @@ impl Core {
             let lm = d.lw + s.logd + lprior + (h.width * alen).ln();
             lm.is_finite().then(|| LCell {
                 lm,
+                chi2: s.chi2,
                 c: [xs[k - 2], xs[k - 1]],
                 chol: s.chol,
                 u: h.u,
@@ -747,6 +815,18 @@ impl Core {
             if let Some(c) = weigh(h, &d.poses[i * n..(i + 1) * n], i, &mut buf) {
                 cells.push(c);
             }
+        }
+        // Tempering: when the best cell's χ² exceeds its degrees of freedom, the noise
+        // model is too narrow for these views; every noise width is inflated by √τ.
+        let best_chi2 = cells.iter().map(|c| c.chi2).fold(f64::INFINITY, f64::min);
+        let dof = m.saturating_sub(k);
+        let tau = if fp.temper {
+            temper_factor(best_chi2, dof)
+        } else {
+            1.0
+        };
+        if tau > 1.0 {
+            cells.iter_mut().for_each(|c| c.temper(tau));
         }
         // Refinement on the masses: the heaviest cells split into sub-cells, each
         // re-chained at its centre (a sub-cell whose chain does not exist has no mass).
@@ -779,7 +859,12 @@ impl Core {
                     let start = extra.len();
                     extra.extend_from_slice(&sub);
                     match weigh(&h, &extra[start..], nh + start / n, &mut buf) {
-                        Some(cell) => cells.push(cell),
+                        Some(mut cell) => {
+                            if tau > 1.0 {
+                                cell.temper(tau);
+                            }
+                            cells.push(cell)
+                        }
                         None => extra.truncate(start),
                     }
                 }
@@ -818,7 +903,13 @@ impl Core {
                 w[classify_frame(p[0], p[1]).index()] += per;
             }
         }
-        Estimate::from_weights(&w, &cams, count, "cell")
+        let mut e = Estimate::from_weights(&w, &cams, count, "cell")?;
+        e.fit = Some(super::Fit {
+            chi2: best_chi2,
+            dof,
+            temper: tau,
+        });
+        Ok(e)
     }
 }
 
@@ -836,7 +927,7 @@ mod tests {
         let geo = core.geo();
         let (sa, sh) = (core.sig_az(), core.sig_hd());
         let alen = d.alpha_len(geo.min_gamma);
-        let mut sl = Slicer::new(n, &[]);
+        let mut sl = Slicer::new(n, &[], &[]);
         let mut x = vec![0.0; 3 * n + 2];
         let mut buf = Vec::new();
         let mut out = Vec::new();
@@ -854,6 +945,53 @@ mod tests {
             }
         }
         out
+    }
+
+    #[test]
+    fn the_temper_factor_is_the_birge_ratio_at_least_one() {
+        assert_eq!(temper_factor(5.0, 0), 1.0);
+        assert_eq!(temper_factor(2.0, 4), 1.0);
+        assert_eq!(temper_factor(12.0, 4), 3.0);
+        assert_eq!(temper_factor(f64::INFINITY, 4), 1.0);
+        assert_eq!(temper_factor(f64::NAN, 4), 1.0);
+    }
+
+    /// Tempering by τ is the Gaussian cell with every variance times τ: χ² over τ, the
+    /// C factor times √τ, and the log mass moved by χ²(1 − 1/τ)/2 (the determinants'
+    /// change is the same for every cell and cancels in the normalisation).
+    #[test]
+    fn tempering_a_cell_inflates_its_noise() {
+        let mut c = LCell {
+            lm: -3.0,
+            chi2: 8.0,
+            c: [0.1, 0.2],
+            chol: [0.2, 0.05, 0.1],
+            u: 0.5,
+            width: 0.1,
+            branch: 0,
+            at: 0,
+        };
+        c.temper(4.0);
+        assert!((c.chi2 - 2.0).abs() < 1e-12);
+        assert!((c.lm - (-3.0 + 3.0)).abs() < 1e-12);
+        for (v, w) in c.chol.iter().zip([0.4, 0.1, 0.2]) {
+            assert!((v - w).abs() < 1e-12);
+        }
+        // two cells keep the mass ratio of the tempered Gaussians: exp(-(χ²₁ − χ²₂)/(2τ))
+        let mut d = LCell {
+            lm: -3.0,
+            chi2: 2.0,
+            ..c
+        };
+        let mut e = LCell {
+            lm: -6.0,
+            chi2: 8.0,
+            ..c
+        };
+        d.temper(2.0);
+        e.temper(2.0);
+        // before: Δlm = −3 = −(8 − 2)/2; after: −(8 − 2)/4 = −1.5
+        assert!(((e.lm - d.lm) + 1.5).abs() < 1e-12);
     }
 
     #[test]
@@ -903,7 +1041,7 @@ mod tests {
         let n = d.meas.len();
         let geo = core.geo();
         let alen = d.alpha_len(geo.min_gamma);
-        let mut sl = Slicer::new(n, &[]);
+        let mut sl = Slicer::new(n, &[], &[]);
         let mut x = vec![0.0; 3 * n + 2];
         let mut buf = Vec::new();
         let mut checked = 0;

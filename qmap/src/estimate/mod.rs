@@ -179,6 +179,19 @@ fn check_view(v: &View, idx: usize) -> Result<(), QmapError> {
             field: format!("view {idx} heading"),
         });
     }
+    if let Some(sd) = v.heading_sd {
+        if !sd.is_finite() {
+            return Err(QmapError::NonFinite {
+                field: format!("view {idx} heading_sd"),
+            });
+        }
+        if !(sd > 0.0) {
+            return Err(QmapError::InvalidView {
+                index: idx,
+                reason: format!("heading_sd must be positive, got {sd}"),
+            });
+        }
+    }
     if let Some(ml) = v.move_length {
         for (name, x) in [("length", ml.length), ("rel_sd", ml.rel_sd)] {
             if !x.is_finite() {
@@ -217,6 +230,13 @@ pub struct View {
     /// and only when every move of the views has one (see [`MoveLength`]).
     #[serde(default)]
     pub move_length: Option<MoveLength>,
+    /// Standard deviation of `heading` for this move alone (radians, > 0), where the
+    /// robot knows it (the odometry's uncertainty over the move). Only
+    /// [`Method::Fast`]'s Laplace weights use it, in place of the heading noise of
+    /// [`Noise`] (which still sets the chain's tolerance), and only when every move of
+    /// the views has one.
+    #[serde(default)]
+    pub heading_sd: Option<f64>,
 }
 
 /// A measured move length and its relative noise.
@@ -349,6 +369,23 @@ pub struct Estimate {
     pub widened: bool,
     /// The fallback taken, if the method could not explain the views as given.
     pub fallback: Option<Fallback>,
+    /// How well the joint model explains the views ([`Method::Fast`]'s Laplace weights
+    /// from the third view on; `None` otherwise).
+    pub fit: Option<Fit>,
+}
+
+/// The fit of [`Method::Fast`]'s joint model to the views: the smallest whitened χ² over
+/// the α quadrature's cells (the best explanation of all m measurements by the k
+/// unknowns), its m − k degrees of freedom, and the tempering factor τ applied (see
+/// [`FastParams::temper`]; 1: none).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Fit {
+    /// Smallest χ² over the cells, before tempering.
+    pub chi2: f64,
+    /// Degrees of freedom m − k.
+    pub dof: usize,
+    /// The factor τ every noise variance was multiplied by.
+    pub temper: f64,
 }
 
 /// How an estimate departs from its method's plain answer (see the module docs,
@@ -389,6 +426,7 @@ impl Estimate {
             distribution,
             camera_states,
             hypotheses,
+            fit: None,
         })
     }
 }
@@ -441,6 +479,7 @@ impl Core {
                 views_used: Vec::new(),
                 widened: false,
                 fallback: None,
+                fit: None,
             },
         }
     }
@@ -744,6 +783,7 @@ impl TripletEstimator {
                 views_used: Vec::new(),
                 widened: false,
                 fallback: None,
+                fit: None,
             }
         } else {
             self.core.estimate.clone()
@@ -862,6 +902,7 @@ pub fn simulate_views<R: Rng + ?Sized>(
             c: vc,
             heading,
             move_length: None,
+            heading_sd: None,
         });
     }
     Ok(out)

@@ -210,6 +210,12 @@ pub struct FastParams {
     pub mass_refine_factor: usize,
     /// Refinement rounds.
     pub mass_refine_levels: usize,
+    /// Temper the Laplace weights by the fit: when the best cell's χ² (whitened
+    /// residuals of all m measurements, k unknowns) exceeds its m − k degrees of freedom,
+    /// every noise width is inflated by √τ, τ = χ²/(m − k) (the Birge ratio), so that
+    /// views the noise model cannot explain widen the posterior instead of sharpening a
+    /// wrong mode. Off: the noise widths as given.
+    pub temper: bool,
 }
 
 impl Default for FastParams {
@@ -234,6 +240,7 @@ impl Default for FastParams {
             mass_refine_top: 0,
             mass_refine_factor: 8,
             mass_refine_levels: 2,
+            temper: true,
         }
     }
 }

@@ -222,6 +222,7 @@ fn chosen_views(
                 c: p.az[2],
                 heading,
                 move_length: None,
+                heading_sd: None,
             }
         })
         .collect();
