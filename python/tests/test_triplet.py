@@ -67,7 +67,7 @@ def test_output_document():
     case = random_case(np.random.default_rng(5))
     r = q.estimate_triplet(case["views"], method="fast")
     assert set(r) == {"distribution", "map_state", "method", "camera_states", "hypotheses",
-                      "views_used", "widened", "fallback", "elapsed_ms"}
+                      "views_used", "widened", "fallback", "fit", "elapsed_ms"}
     assert len(r["distribution"]) == 20 and abs(sum(r["distribution"]) - 1) < 1e-9
     assert 1 <= r["map_state"] <= 20
     assert r["map_state"] == int(np.argmax(r["distribution"])) + 1

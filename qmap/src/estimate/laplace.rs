@@ -55,7 +55,8 @@
 //! missed the joint mode; the posterior is then tempered by the Birge ratio
 //! τ = max(1, χ²/(m − k)), i.e. every noise variance is multiplied by τ. The slice modes
 //! do not move, χ²⊥ becomes χ²⊥/τ, C's covariance τ times larger, and the determinants
-//! change by a factor common to all cells. The fit and τ are reported as
+//! change by a factor common to all cells (up to the small ridge δ·I, which is not
+//! rescaled); the scene prior is not tempered. The fit and τ are reported as
 //! [`super::Fit`]. Without tempering, views the model cannot explain sharpen a wrong
 //! mode: on synthetic MRCLAM logs the confidently wrong estimates had χ²/(m − k) of
 //! 14–290 against a median of 0.55 for the confidently right ones.
