@@ -119,9 +119,10 @@ def test_errors_are_the_clis(cli, tmp_path):
         q.estimate_triplet(views, params={"fast": 3})
 
 
-def test_move_lengths_as_the_cli(cli, tmp_path):
-    """A view's optional move_length {length, rel_sd} is the CLI's, errors included."""
-    rng = np.random.default_rng(11)
+def four_views(seed, per_move):
+    """Views of three random landmarks from four fixed poses (azimuth noise 0.02 rad);
+    ``per_move(i, pose, next_pose)`` gives the extra fields of every view but the last."""
+    rng = np.random.default_rng(seed)
     lm = rng.uniform(-3, 3, (3, 2))
     poses = [(-2.0, -4.0, 1.2), (-0.5, -4.2, 1.4), (1.0, -3.9, 1.7), (2.2, -3.5, 1.9)]
     views = []
@@ -131,8 +132,15 @@ def test_move_lengths_as_the_cli(cli, tmp_path):
         if i + 1 < len(poses):
             nx, ny, _ = poses[i + 1]
             v["heading"] = wrap(math.atan2(ny - y, nx - x) - th)
-            v["move_length"] = {"length": math.hypot(nx - x, ny - y), "rel_sd": 0.02}
+            v.update(per_move(i, poses[i], poses[i + 1]))
         views.append(v)
+    return views
+
+
+def test_move_lengths_as_the_cli(cli, tmp_path):
+    """A view's optional move_length {length, rel_sd} is the CLI's, errors included."""
+    views = four_views(11, lambda i, p, q: {
+        "move_length": {"length": math.hypot(q[0] - p[0], q[1] - p[1]), "rel_sd": 0.02}})
     path = write_json(tmp_path / "ml.json", {"views": views})
     want = cli.json(["triplet", "estimate", "--input", path, "--method", "fast"])
     got = q.estimate_triplet(views, method="fast")
@@ -148,18 +156,7 @@ def test_move_lengths_as_the_cli(cli, tmp_path):
 
 def test_heading_sds_as_the_cli(cli, tmp_path):
     """A view's optional heading_sd is the CLI's, errors included; fast reports its fit."""
-    rng = np.random.default_rng(12)
-    lm = rng.uniform(-3, 3, (3, 2))
-    poses = [(-2.0, -4.0, 1.2), (-0.5, -4.2, 1.4), (1.0, -3.9, 1.7), (2.2, -3.5, 1.9)]
-    views = []
-    for i, (x, y, th) in enumerate(poses):
-        az = [wrap(math.atan2(ly - y, lx - x) - th + rng.normal(0, 0.02)) for lx, ly in lm]
-        v = {"a": az[0], "b": az[1], "c": az[2]}
-        if i + 1 < len(poses):
-            nx, ny, _ = poses[i + 1]
-            v["heading"] = wrap(math.atan2(ny - y, nx - x) - th)
-            v["heading_sd"] = 0.03 * (i + 1)
-        views.append(v)
+    views = four_views(12, lambda i, p, q: {"heading_sd": 0.03 * (i + 1)})
     path = write_json(tmp_path / "hs.json", {"views": views})
     want = cli.json(["triplet", "estimate", "--input", path, "--method", "fast"])
     got = q.estimate_triplet(views, method="fast")

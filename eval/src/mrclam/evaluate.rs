@@ -498,24 +498,14 @@ fn choose_views(
 /// (the error of the pose at `i` cancels); with `Σ` the covariance of the pose at `i + 1`
 /// given the pose at `i` ([`DeadReckoning::relative_cov`]) and `d` the move, its variance
 /// is `uᵀΣu` with `u = (−d_y, d_x)/|d|²` (first order). Without dead reckoning
-/// (ground-truth poses) σψ is `heading_noise_deg`. `covs` holds Σ per move
-/// ([`move_covs`]; empty without dead reckoning). `O(moves)`.
-fn chain_noise(
-    chosen: &[usize],
-    views: &[ViewFrame],
-    covs: &[[[f64; 3]; 3]],
-    p: &MrclamParams,
-) -> Noise {
-    let mut var = p.heading_noise_deg.to_radians().powi(2);
-    let worst = chosen
-        .windows(2)
-        .zip(covs)
-        .filter_map(|(w, c)| direction_variance(&views[w[0]], &views[w[1]], c))
-        .fold(0.0f64, f64::max);
-    var += worst;
+/// (ground-truth poses) σψ is `heading_noise_deg`. `dir_vars` holds that variance per
+/// move ([`direction_variance`] of the Σ of [`move_covs`]; empty without dead
+/// reckoning). `O(moves)`.
+fn chain_noise(dir_vars: &[Option<f64>], p: &MrclamParams) -> Noise {
+    let worst = dir_vars.iter().flatten().copied().fold(0.0f64, f64::max);
     Noise {
         azimuth: p.azimuth_noise_deg.to_radians(),
-        heading: var.sqrt(),
+        heading: (p.heading_noise_deg.to_radians().powi(2) + worst).sqrt(),
     }
 }
 
@@ -596,7 +586,12 @@ fn estimate_triplet(
     seed: u64,
 ) -> Estimated {
     let covs = move_covs(chosen, views, dr, p);
-    let noise = chain_noise(chosen, views, &covs, p);
+    let dir_vars: Vec<Option<f64>> = chosen
+        .windows(2)
+        .zip(&covs)
+        .map(|(w, c)| direction_variance(&views[w[0]], &views[w[1]], c))
+        .collect();
+    let noise = chain_noise(&dir_vars, p);
     let lengths = p.move_lengths && p.method == MrclamMethod::Fast;
     let own_sd = p.move_heading_sd && p.method == MrclamMethod::Fast;
     let base_var = p.heading_noise_deg.to_radians().powi(2);
@@ -618,10 +613,11 @@ fn estimate_triplet(
                 move_length: next
                     .filter(|_| lengths)
                     .and_then(|w| move_length(v, w, covs.get(j), p)),
-                heading_sd: next
+                heading_sd: dir_vars
+                    .get(j)
+                    .copied()
+                    .flatten()
                     .filter(|_| own_sd)
-                    .zip(covs.get(j))
-                    .and_then(|(w, c)| direction_variance(v, w, c))
                     .map(|dv| (base_var + dv).sqrt())
                     .filter(|sd| *sd > 0.0),
             }

@@ -179,33 +179,27 @@ fn check_view(v: &View, idx: usize) -> Result<(), QmapError> {
             field: format!("view {idx} heading"),
         });
     }
-    if let Some(sd) = v.heading_sd {
-        if !sd.is_finite() {
+    // a field that must be finite and positive: `name` as the errors name it
+    let positive = |name: &str, x: f64| {
+        if !x.is_finite() {
             return Err(QmapError::NonFinite {
-                field: format!("view {idx} heading_sd"),
+                field: format!("view {idx} {name}"),
             });
         }
-        if !(sd > 0.0) {
+        if !(x > 0.0) {
             return Err(QmapError::InvalidView {
                 index: idx,
-                reason: format!("heading_sd must be positive, got {sd}"),
+                reason: format!("{name} must be positive, got {x}"),
             });
         }
+        Ok(())
+    };
+    if let Some(sd) = v.heading_sd {
+        positive("heading_sd", sd)?;
     }
     if let Some(ml) = v.move_length {
-        for (name, x) in [("length", ml.length), ("rel_sd", ml.rel_sd)] {
-            if !x.is_finite() {
-                return Err(QmapError::NonFinite {
-                    field: format!("view {idx} move_length {name}"),
-                });
-            }
-            if !(x > 0.0) {
-                return Err(QmapError::InvalidView {
-                    index: idx,
-                    reason: format!("move_length {name} must be positive, got {x}"),
-                });
-            }
-        }
+        positive("move_length length", ml.length)?;
+        positive("move_length rel_sd", ml.rel_sd)?;
     }
     Ok(())
 }
