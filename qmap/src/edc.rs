@@ -266,6 +266,33 @@ pub fn classify(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> Result<State, QmapErro
     try_classify_frame(q[0], q[1])
 }
 
+/// [`classify`] without the unit frame: C's frame coordinates are the cross and dot
+/// products of AC with AB divided by |AB|², so no square root is taken. The hot loop of
+/// the metric classifier ([`crate::qualmap::classify_gaussian`]) uses it. It gives the
+/// states of [`classify`] except for a point within rounding of a state boundary, and
+/// the same errors (non-finite input, A and B coincident to within
+/// `16·ε·max(1, |a|∞, |b|∞)`, a baseline or frame coordinate that overflows). O(1).
+pub fn classify_direct(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> Result<State, QmapError> {
+    let dx = b[0] - a[0];
+    let dy = b[1] - a[1];
+    let l2 = dx * dx + dy * dy;
+    let scale = 1.0_f64
+        .max(a[0].abs())
+        .max(a[1].abs())
+        .max(b[0].abs())
+        .max(b[1].abs());
+    let tiny = 16.0 * f64::EPSILON * scale;
+    // Finite and well separated: the common case, one comparison each.
+    if !(l2.is_finite() && l2 > tiny * tiny && c[0].is_finite() && c[1].is_finite()) {
+        return classify(a, b, c);
+    }
+    let ux = c[0] - a[0];
+    let uy = c[1] - a[1];
+    let x = (ux * dy - uy * dx) / l2;
+    let y = (ux * dx + uy * dy) / l2;
+    try_classify_frame(x, y)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

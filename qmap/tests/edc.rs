@@ -1,7 +1,7 @@
 //! Property tests of the EDC calculus.
 
 use proptest::prelude::*;
-use qmap::edc::{Frame, NUM_STATES, State, classify, classify_frame};
+use qmap::edc::{Frame, NUM_STATES, State, classify, classify_direct, classify_frame};
 
 /// Stay a little away from the state boundaries, where rounding after a transform may
 /// legitimately flip the state.
@@ -42,6 +42,18 @@ proptest! {
         // round trip of the frame
         let back = f.from_frame(q);
         prop_assert!((back[0] - c[0]).abs() < 1e-9 && (back[1] - c[1]).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_direct_classifier_agrees_with_the_frame(
+        ax in -50.0..50.0f64, ay in -50.0..50.0f64, bx in -50.0..50.0f64, by in -50.0..50.0f64,
+        cx in -50.0..50.0f64, cy in -50.0..50.0f64,
+    ) {
+        let (a, b, c) = ([ax, ay], [bx, by], [cx, cy]);
+        prop_assume!(((bx - ax).powi(2) + (by - ay).powi(2)).sqrt() > 1e-3);
+        let q = Frame::new(a, b).unwrap().to_frame(c);
+        prop_assume!(off_boundary(q[0], q[1]));
+        prop_assert_eq!(classify_direct(a, b, c).unwrap(), classify(a, b, c).unwrap());
     }
 
     #[test]
@@ -105,4 +117,33 @@ fn degenerate_inputs_are_errors() {
     )
     .unwrap();
     assert_eq!(s.number(), 11); // x = -10, y = 0
+}
+
+#[test]
+fn the_direct_classifier_has_the_frames_errors_and_boundaries() {
+    // On a boundary the two agree where the frame coordinates are exact.
+    for c in [
+        [0.0, 0.0],
+        [0.0, 1.0],
+        [0.0, 2.0],
+        [0.0, -1.0],
+        [1.0, 0.5],
+        [-1.0, 0.0],
+    ] {
+        let got = classify_direct([0.0, 0.0], [0.0, 1.0], c).unwrap();
+        assert_eq!(got, classify([0.0, 0.0], [0.0, 1.0], c).unwrap(), "{c:?}");
+    }
+    let same = classify_direct([1.0, 1.0], [1.0, 1.0], [0.0, 0.0]).unwrap_err();
+    assert_eq!(
+        same,
+        classify([1.0, 1.0], [1.0, 1.0], [0.0, 0.0]).unwrap_err()
+    );
+    assert!(classify_direct([f64::NAN, 0.0], [1.0, 0.0], [0.0, 0.0]).is_err());
+    assert!(classify_direct([0.0, 0.0], [1.0, 0.0], [f64::INFINITY, 0.0]).is_err());
+    // A baseline whose square overflows is handed to the frame, which can take it.
+    let far = ([-1e200, 0.0], [1e200, 0.0], [0.0, 1e199]);
+    assert_eq!(
+        classify_direct(far.0, far.1, far.2),
+        classify(far.0, far.1, far.2)
+    );
 }

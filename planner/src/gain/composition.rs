@@ -55,11 +55,18 @@ pub fn composition_levels(
 /// A triplet by its three landmark indices, sorted ascending.
 pub(super) type Tri = [usize; 3];
 
-/// The sorted triple {i, j, k}.
+/// The sorted triple {i, j, k} (three comparisons at most; a slice sort is several times
+/// slower on the hot paths that call this per source and target).
+#[inline]
 pub(super) fn sort3(i: usize, j: usize, k: usize) -> Tri {
-    let mut v = [i, j, k];
-    v.sort_unstable();
-    v
+    let (a, b) = if i <= j { (i, j) } else { (j, i) };
+    if k >= b {
+        [a, b, k]
+    } else if k >= a {
+        [a, k, b]
+    } else {
+        [k, a, b]
+    }
 }
 
 /// The three landmark pairs of a sorted triple, each with the remaining landmark.

@@ -530,22 +530,52 @@ impl<'a> GainContext<'a> {
         if self.params.composition_weight <= 0.0 || changed.is_empty() {
             return 0.0;
         }
-        let changed_level: FxHashMap<Tri, f64> = changed.iter().copied().collect();
-        // The landmarks of the changed triplets: a triplet with a landmark outside them is
-        // not changed, which spares most look-ups in `changed_level`.
-        let mut in_changed = vec![false; self.ids.len()];
+        // The landmarks of the changed triplets, numbered 0..k: a triplet with a landmark
+        // outside them is not changed, and one inside them is looked up in a k³ table by
+        // its local numbers (a hash map when k is large), so the per-source and
+        // per-target tests below hash nothing.
+        const NONE: u32 = u32::MAX;
+        let mut local = vec![NONE; self.ids.len()];
+        let mut k = 0u32;
         for &(t, _) in &changed {
             for l in t {
-                if let Some(x) = in_changed.get_mut(l) {
-                    *x = true;
+                if let Some(x) = local.get_mut(l)
+                    && *x == NONE
+                {
+                    *x = k;
+                    k += 1;
                 }
             }
         }
-        let changed_at = |t: &Tri| {
-            t.iter()
-                .all(|&l| in_changed.get(l).copied().unwrap_or(false))
-                .then(|| changed_level.get(t).copied())
-                .flatten()
+        let k = k as usize;
+        let code = |t: &Tri| -> Option<usize> {
+            let [a, b, c] = t.map(|l| local.get(l).copied().unwrap_or(NONE));
+            (a != NONE && b != NONE && c != NONE)
+                .then(|| (a as usize * k + b as usize) * k + c as usize)
+        };
+        let use_table = k <= 32;
+        let mut table: Vec<f64> = if use_table {
+            vec![f64::NAN; k * k * k]
+        } else {
+            Vec::new()
+        };
+        let mut changed_level: FxHashMap<Tri, f64> = FxHashMap::default();
+        for &(t, l) in &changed {
+            match (use_table, code(&t)) {
+                (true, Some(c)) => table[c] = l,
+                _ => {
+                    changed_level.insert(t, l);
+                }
+            }
+        }
+        let changed_at = |t: &Tri| -> Option<f64> {
+            let c = code(t)?;
+            if use_table {
+                let v = table[c];
+                (!v.is_nan()).then_some(v)
+            } else {
+                changed_level.get(t).copied()
+            }
         };
         let is_changed = |t: &Tri| changed_at(t).is_some();
         // The changed triplets that were not known, by pair (the known ones are in the

@@ -19,6 +19,11 @@ use std::collections::BTreeMap;
 pub struct NoiseBank {
     pub(super) outer: Vec<[f64; 6]>,
     pub(super) inner: Vec<[f64; 6]>,
+    /// `−p ln p` for `p = k/t`, at `t·(S_i + 1) + k` (0 < k ≤ t ≤ S_i inner draws): a
+    /// histogram's entropy is a sum of table entries, the same values as computed.
+    plogp: Vec<f64>,
+    /// ln 20, the entropy of the uniform distribution over the states.
+    max_entropy: f64,
 }
 
 impl NoiseBank {
@@ -38,7 +43,20 @@ impl NoiseBank {
         };
         let outer = draw(params.outer_samples.max(1));
         let inner = draw(params.inner_samples.max(1));
-        NoiseBank { outer, inner }
+        let n = inner.len();
+        let mut plogp = vec![0.0; (n + 1) * (n + 1)];
+        for t in 1..=n {
+            for k in 1..=t {
+                let p = k as f64 / t as f64;
+                plogp[t * (n + 1) + k] = -p * p.ln();
+            }
+        }
+        NoiseBank {
+            outer,
+            inner,
+            plogp,
+            max_entropy: max_entropy(),
+        }
     }
 }
 
@@ -191,16 +209,13 @@ pub(super) fn surrogate_from_information(
     if total == 0 {
         return 0.0;
     }
-    let t = total as f64;
+    let row = total as usize * (bank.inner.len() + 1);
     let h: f64 = hist
         .iter()
         .filter(|&&k| k > 0)
-        .map(|&k| {
-            let p = k as f64 / t;
-            -p * p.ln()
-        })
+        .map(|&k| bank.plogp[row + k as usize])
         .sum();
-    (1.0 - h / max_entropy()).clamp(0.0, 1.0)
+    (1.0 - h / bank.max_entropy).clamp(0.0, 1.0)
 }
 
 /// EDC state index (0-based) of C in the AB frame, computing the frame coordinates

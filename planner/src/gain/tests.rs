@@ -302,6 +302,24 @@ fn context_gain_counts_observed_and_composed() {
 }
 
 #[test]
+fn sort3_sorts_every_order() {
+    for t in [[1, 2, 3], [1, 1, 2], [1, 2, 2], [4, 4, 4], [0, 7, 3]] {
+        let mut want = t;
+        want.sort_unstable();
+        for [i, j, k] in [
+            [0, 1, 2],
+            [0, 2, 1],
+            [1, 0, 2],
+            [1, 2, 0],
+            [2, 0, 1],
+            [2, 1, 0],
+        ] {
+            assert_eq!(sort3(t[i], t[j], t[k]), want, "{t:?}");
+        }
+    }
+}
+
+#[test]
 fn fast_state_agrees_with_qmap_classify() {
     let mut rng = <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(9);
     use rand::RngExt;

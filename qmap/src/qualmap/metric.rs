@@ -33,6 +33,9 @@ pub trait MetricBelief {
     }
 }
 
+/// The mean and covariance of three landmarks' positions.
+type Gaussian6 = ([f64; 6], [[f64; 6]; 6]);
+
 /// One metric classification to run: triplet, mean, covariance, σ, seed.
 type MetricJob = (TripletId, [f64; 6], [[f64; 6]; 6], [f64; 6], u64);
 
@@ -66,6 +69,86 @@ pub(super) fn run_metric_jobs(plan: &MetricPlan, p: &QualMapParams) -> Vec<Metri
         .collect()
 }
 
+/// The seed of triplet `t`'s metric classification in a map seeded with `seed`.
+fn metric_seed(seed: u64, t: TripletId) -> u64 {
+    seed.wrapping_mul(0xD1B5_4A32_D192_ED03)
+        ^ ((t[0] as u64) << 42 | (t[1] as u64) << 21 | t[2] as u64)
+}
+
+/// What [`plan_metric`] reads ([`QualMap::metric_input`]): each kept unobserved triplet
+/// with its landmarks' Gaussian (`None`: the filter lacks one of them), the covariance
+/// factor, the refresh bound, the map's seed; `active` is false with
+/// `Prediction::Composition` (nothing to plan).
+#[derive(Debug, Default)]
+pub(super) struct MetricInput {
+    targets: Vec<(TripletId, Option<Gaussian6>)>,
+    inflation: f64,
+    refresh: usize,
+    seed: u64,
+    active: bool,
+}
+
+/// The second step of [`QualMap::metric_plan`], on the metric cache alone (so it runs
+/// beside the composition pass): drop the classifications of triplets no longer kept or
+/// whose landmarks the filter lost, and list the stale ones — at most `refresh` (0: all),
+/// the stalest first, ties to the lower id. `O(targets · log)`.
+pub(super) fn plan_metric(
+    metric: &mut std::collections::BTreeMap<TripletId, MetricEntry>,
+    input: MetricInput,
+) -> MetricPlan {
+    let MetricInput {
+        targets,
+        inflation,
+        refresh,
+        seed,
+        active,
+    } = input;
+    if !active {
+        return MetricPlan::default();
+    }
+    let keep: BTreeSet<TripletId> = targets.iter().map(|(t, _)| *t).collect();
+    metric.retain(|id, _| keep.contains(id));
+    let mut stale: Vec<(f64, MetricJob)> = Vec::new();
+    for (t, g) in &targets {
+        let Some((mean, cov)) = g else {
+            metric.remove(t);
+            continue;
+        };
+        let sd: [f64; 6] = std::array::from_fn(|i| cov[i][i].max(0.0).sqrt());
+        let staleness = metric
+            .get(t)
+            .map_or(f64::INFINITY, |e| e.staleness(mean, &sd, inflation));
+        if staleness <= 1.0 {
+            continue;
+        }
+        stale.push((staleness, (*t, *mean, *cov, sd, metric_seed(seed, *t))));
+    }
+    if refresh > 0 && stale.len() > refresh {
+        // The stalest first (new triplets are infinitely stale), ties to the lower id; the
+        // order is sorted by index, not by moving the jobs.
+        let mut order: Vec<usize> = (0..stale.len()).collect();
+        order.sort_by(|&x, &y| {
+            stale[y]
+                .0
+                .total_cmp(&stale[x].0)
+                .then(stale[x].1.0.cmp(&stale[y].1.0))
+        });
+        order.truncate(refresh);
+        let mut slots: Vec<Option<MetricJob>> = stale.into_iter().map(|(_, j)| Some(j)).collect();
+        let jobs = order.into_iter().filter_map(|i| slots[i].take()).collect();
+        return MetricPlan {
+            targets: targets.into_iter().map(|(t, _)| t).collect(),
+            jobs,
+            inflation,
+        };
+    }
+    MetricPlan {
+        targets: targets.into_iter().map(|(t, _)| t).collect(),
+        jobs: stale.into_iter().map(|(_, j)| j).collect(),
+        inflation,
+    }
+}
+
 /// One cached metric classification: the Gaussian's mean and standard deviations, the
 /// covariance factor it was drawn with, the result.
 #[derive(Debug, Clone)]
@@ -94,7 +177,7 @@ impl MetricEntry {
 
 /// Classify `samples` draws of the 6-D Gaussian `mean`, `cov` of the positions
 /// `[xa, ya, xb, yb, xc, yc]` of three landmarks into the 20 states of AB:C
-/// ([`crate::edc::classify`]); the counts plus `pseudocount` per state, normalised.
+/// ([`crate::edc::classify_direct`]); the counts plus `pseudocount` per state, normalised.
 /// The draws come from a `ChaCha8Rng` seeded with `seed` (the same input gives the same
 /// answer). A covariance that is not positive definite gets a growing diagonal jitter;
 /// `None` when it still fails, when the input is not finite, or when every draw is
@@ -106,7 +189,7 @@ pub fn classify_gaussian(
     pseudocount: f64,
     seed: u64,
 ) -> Option<Dist> {
-    use nalgebra::{Matrix6, Vector6};
+    use nalgebra::Matrix6;
     use rand::rngs::ChaCha8Rng;
     use rand::{RngExt, SeedableRng};
     use rand_distr::StandardNormal;
@@ -127,14 +210,21 @@ pub fn classify_gaussian(
         };
         (m + Matrix6::identity() * jitter).cholesky().map(|c| c.l())
     })?;
-    let mu = Vector6::from_column_slice(mean);
+    // The lower triangle of the factor, row by row: a draw is `mean + L·z`.
+    let lower: [[f64; 6]; 6] = std::array::from_fn(|r| std::array::from_fn(|c| l[(r, c)]));
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut counts = [0.0f64; crate::edc::NUM_STATES];
     let mut valid = 0usize;
     for _ in 0..samples {
-        let z = Vector6::from_fn(|_, _| rng.sample::<f64, _>(StandardNormal));
-        let x = mu + l * z;
-        if let Ok(st) = crate::edc::classify([x[0], x[1]], [x[2], x[3]], [x[4], x[5]]) {
+        let z: [f64; 6] = std::array::from_fn(|_| rng.sample::<f64, _>(StandardNormal));
+        let x: [f64; 6] = std::array::from_fn(|r| {
+            let mut s = 0.0;
+            for c in 0..=r {
+                s += lower[r][c] * z[c];
+            }
+            mean[r] + s
+        });
+        if let Ok(st) = crate::edc::classify_direct([x[0], x[1]], [x[2], x[3]], [x[4], x[5]]) {
             counts[st.index()] += 1.0;
             valid += 1;
         }
@@ -173,49 +263,41 @@ impl QualMap {
     /// no longer kept (or whose landmarks the filter lost), and list the stale ones to
     /// classify again — at most `refresh` (0: all), the stalest first. It reads the graph's
     /// nodes, the observed set and the metric cache only, so it may run before the
-    /// composition pass and its jobs beside it. `O(kept triplets · log)`.
+    /// composition pass and its jobs beside it ([`QualMap::metric_input`] then
+    /// [`plan_metric`], the second beside the pass). `O(kept triplets · log)`.
     pub(super) fn metric_plan(&mut self, belief: &dyn MetricBelief, refresh: usize) -> MetricPlan {
+        let input = self.metric_input(belief, refresh);
+        plan_metric(&mut self.metric, input)
+    }
+
+    /// What a metric plan reads from the map and the filter: the kept unobserved triplets
+    /// with their landmarks' Gaussians, the covariance factor, the refresh bound and the
+    /// seed. Resets the predictions; with `Prediction::Composition` it drops every metric
+    /// classification and plans nothing. `O(kept triplets · log)`.
+    pub(super) fn metric_input(
+        &mut self,
+        belief: &dyn MetricBelief,
+        refresh: usize,
+    ) -> MetricInput {
         self.predicted.clear();
         self.metric_active = self.params.prediction != Prediction::Composition;
         if self.params.prediction == Prediction::Composition {
             self.metric.clear();
-            return MetricPlan::default();
+            return MetricInput::default();
         }
-        let inflation = self.metric_factor(belief);
-        let targets: Vec<TripletId> = self
+        let targets = self
             .graph
             .node_ids()
             .into_iter()
             .filter(|id| !self.observed.contains_key(id))
+            .map(|t| (t, belief.landmarks_gaussian(t)))
             .collect();
-        let keep: BTreeSet<TripletId> = targets.iter().copied().collect();
-        self.metric.retain(|id, _| keep.contains(id));
-        let mut stale: Vec<(f64, MetricJob)> = Vec::new();
-        for &t in &targets {
-            let Some((mean, cov)) = belief.landmarks_gaussian(t) else {
-                self.metric.remove(&t);
-                continue;
-            };
-            let sd: [f64; 6] = std::array::from_fn(|i| cov[i][i].max(0.0).sqrt());
-            let staleness = self
-                .metric
-                .get(&t)
-                .map_or(f64::INFINITY, |e| e.staleness(&mean, &sd, inflation));
-            if staleness <= 1.0 {
-                continue;
-            }
-            let seed = self.metric_seed(t);
-            stale.push((staleness, (t, mean, cov, sd, seed)));
-        }
-        if refresh > 0 && stale.len() > refresh {
-            // The stalest first (new triplets are infinitely stale), ties to the lower id.
-            stale.sort_by(|x, y| y.0.total_cmp(&x.0).then(x.1.0.cmp(&y.1.0)));
-            stale.truncate(refresh);
-        }
-        MetricPlan {
+        MetricInput {
             targets,
-            jobs: stale.into_iter().map(|(_, j)| j).collect(),
-            inflation,
+            inflation: self.metric_factor(belief),
+            refresh,
+            seed: self.seed,
+            active: true,
         }
     }
 
@@ -275,8 +357,7 @@ impl QualMap {
     /// The seed of one triplet's metric classification (the same triplet gets the same
     /// draws in the kept graph and on demand).
     pub(super) fn metric_seed(&self, t: TripletId) -> u64 {
-        self.seed.wrapping_mul(0xD1B5_4A32_D192_ED03)
-            ^ ((t[0] as u64) << 42 | (t[1] as u64) << 21 | t[2] as u64)
+        metric_seed(self.seed, t)
     }
 
     /// [`QualMap::query`] with the metric belief: a triplet outside the kept graph whose

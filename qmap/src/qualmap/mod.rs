@@ -612,12 +612,20 @@ impl QualMap {
             // The metric jobs read none of what the composition pass writes (the graph's
             // observations, the composed marginals), so they run beside it; the result is
             // the same as one after the other.
-            let plan = self.metric_plan(belief, refresh);
+            // The plan's reads of the graph and the filter come first; the rest of it
+            // (staleness, the cache's pruning) runs beside the pass with the jobs.
+            let input = self.metric_input(belief, refresh);
             let params = self.params;
-            let (composed, done) = rayon::join(
+            let mut cache = std::mem::take(&mut self.metric);
+            let (composed, (plan, done)) = rayon::join(
                 || self.compose_pass(method),
-                || metric::run_metric_jobs(&plan, &params),
+                || {
+                    let plan = metric::plan_metric(&mut cache, input);
+                    let done = metric::run_metric_jobs(&plan, &params);
+                    (plan, done)
+                },
             );
+            self.metric = cache;
             composed?;
             self.apply_predictions(plan, done);
         }
