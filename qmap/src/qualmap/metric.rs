@@ -123,7 +123,7 @@ pub(super) fn plan_metric(
         }
         stale.push((staleness, (*t, *mean, *cov, sd, metric_seed(seed, *t))));
     }
-    if refresh > 0 && stale.len() > refresh {
+    let jobs = if refresh > 0 && stale.len() > refresh {
         // The stalest first (new triplets are infinitely stale), ties to the lower id; the
         // order is sorted by index, not by moving the jobs.
         let mut order: Vec<usize> = (0..stale.len()).collect();
@@ -135,16 +135,13 @@ pub(super) fn plan_metric(
         });
         order.truncate(refresh);
         let mut slots: Vec<Option<MetricJob>> = stale.into_iter().map(|(_, j)| Some(j)).collect();
-        let jobs = order.into_iter().filter_map(|i| slots[i].take()).collect();
-        return MetricPlan {
-            targets: targets.into_iter().map(|(t, _)| t).collect(),
-            jobs,
-            inflation,
-        };
-    }
+        order.into_iter().filter_map(|i| slots[i].take()).collect()
+    } else {
+        stale.into_iter().map(|(_, j)| j).collect()
+    };
     MetricPlan {
         targets: targets.into_iter().map(|(t, _)| t).collect(),
-        jobs: stale.into_iter().map(|(_, j)| j).collect(),
+        jobs,
         inflation,
     }
 }
