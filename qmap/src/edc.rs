@@ -117,48 +117,69 @@ impl State {
 ///
 /// Follows the table and tie rules of the module docs. A NaN coordinate makes every
 /// comparison false, which yields some state without panicking; call [`try_classify_frame`]
-/// to reject non-finite input instead. O(1).
+/// to reject non-finite input instead. The five comparisons (left of A→B, within the
+/// unit distance of A and of B, and the band of y) index a 32-entry table built from the
+/// rules by [`state_of_tests`], so the hot samplers classify without branches. O(1).
 pub fn classify_frame(x: f64, y: f64) -> State {
-    let left = x < 0.0;
-    let da2 = x * x + y * y;
     let dy = y - 1.0;
-    let db2 = x * x + dy * dy;
-    let a_near = da2 <= 1.0;
-    let b_near = db2 <= 1.0;
-    let k = if y >= 1.0 {
-        match (b_near, left) {
+    let band = usize::from(y >= 0.0) + usize::from(y >= 0.5) + usize::from(y >= 1.0);
+    let i = band << 3
+        | usize::from(x < 0.0) << 2
+        | usize::from(x * x + y * y <= 1.0) << 1
+        | usize::from(x * x + dy * dy <= 1.0);
+    State(STATE_TABLE[i])
+}
+
+/// [`classify_frame`]'s table: the state number for each outcome of its comparisons, at
+/// `band·8 + left·4 + a_near·2 + b_near`.
+const STATE_TABLE: [u8; 32] = {
+    let mut t = [0u8; 32];
+    let mut i = 0;
+    while i < 32 {
+        t[i] = state_of_tests(i >> 3, i & 4 != 0, i & 2 != 0, i & 1 != 0);
+        i += 1;
+    }
+    t
+};
+
+/// The EDC state number from the outcome of the tests of a point in the AB frame: the
+/// band of y (0: y < 0 or NaN, 1: 0 ≤ y < ½, 2: ½ ≤ y < 1, 3: y ≥ 1), whether it is left
+/// of A→B (x < 0), and whether its distance to A and to B is at most |AB|.
+const fn state_of_tests(band: usize, left: bool, a_near: bool, b_near: bool) -> u8 {
+    match band {
+        3 => match (b_near, left) {
             (false, true) => 1,
             (false, false) => 2,
             (true, true) => 3,
             (true, false) => 4,
+        },
+        2 => {
+            let l = if a_near {
+                7
+            } else if b_near {
+                6
+            } else {
+                5
+            };
+            if left { l } else { 15 - l }
         }
-    } else if y >= 0.5 {
-        let l = if a_near {
-            7
-        } else if b_near {
-            6
-        } else {
-            5
-        };
-        if left { l } else { 15 - l }
-    } else if y >= 0.0 {
-        let l = if a_near && b_near {
-            13
-        } else if a_near {
-            12
-        } else {
-            11
-        };
-        if left { l } else { 27 - l }
-    } else {
-        match (a_near, left) {
+        1 => {
+            let l = if a_near && b_near {
+                13
+            } else if a_near {
+                12
+            } else {
+                11
+            };
+            if left { l } else { 27 - l }
+        }
+        _ => match (a_near, left) {
             (true, true) => 17,
             (true, false) => 18,
             (false, true) => 19,
             (false, false) => 20,
-        }
-    };
-    State(k)
+        },
+    }
 }
 
 /// [`classify_frame`] that rejects NaN or infinite coordinates.
