@@ -52,6 +52,9 @@ pub fn composition_levels(
     out
 }
 
+/// The thirds of a landmark pair with their levels, sorted by the third.
+type Thirds = [(usize, f64)];
+
 /// A triplet by its three landmark indices, sorted ascending.
 pub(super) type Tri = [usize; 3];
 
@@ -83,24 +86,37 @@ pub(super) fn tri_pairs(t: Tri) -> [([usize; 2], usize); 3] {
 /// each pair (b, w) and each two known triplets {a, b, w}, {d, b, w} on it, the targets
 /// {a, b, d} and {a, w, d} get `(1 − α²)·(l₁ + l₂)/2`; each target keeps its best, known
 /// triplets are left out. `pairs` is the pair index of the known triplets (level > 0):
-/// for each pair, the third landmarks and levels, sorted by the third. O(Σ_pairs m_p²).
+/// for each pair, the third landmarks and levels, sorted by the third.
+///
+/// Walked by hinge: a target {a, b, d} raised through the pair (b, w) holds b, and its two
+/// sources are the known triplets {a, b, w} and {w, b, d}. So for each landmark b (the
+/// hinge) and each pair (a, b), the thirds w of (a, b) and then the thirds d > a of (w, b)
+/// give the target's candidates; they are kept in an array over d (the known thirds of
+/// (a, b) marked beside it), so that each target meets one hash insert per hinge instead
+/// of one per pair of sources. The hinges run in parallel in chunks of about equal work;
+/// the result is a maximum, so it does not depend on the split. O(Σ_pairs m_p² + T) for
+/// m_p known triplets on pair p and T targets.
 pub(super) fn sparse_composition_levels(
     pairs: &FxHashMap<[usize; 2], Vec<(usize, f64)>>,
     alpha: f64,
 ) -> FxHashMap<Tri, f64> {
     use rayon::prelude::*;
     let f = 1.0 - alpha * alpha;
-    // The pairs in one chunk per worker, of about equal work (m_p² each); each chunk keeps
-    // its best per target, and the chunks are merged by maximum (the result does not
-    // depend on the split).
-    let lists: Vec<_> = pairs.iter().collect();
-    let keep_max = |out: &mut FxHashMap<Tri, f64>, target: Tri, v: f64| {
-        let e = out.entry(target).or_insert(0.0);
-        if v > *e {
-            *e = v;
-        }
-    };
-    let work: Vec<usize> = lists.iter().map(|(_, l)| l.len() * l.len()).collect();
+    let n = pairs.keys().map(|p| p[0].max(p[1]) + 1).max().unwrap_or(0);
+    // The pairs of each landmark: the other landmark and the pair's thirds.
+    let mut partners: Vec<Vec<(usize, &Thirds)>> = vec![Vec::new(); n];
+    for (&[x, y], list) in pairs {
+        partners[x].push((y, list));
+        partners[y].push((x, list));
+    }
+    for p in &mut partners {
+        p.sort_unstable_by_key(|e| e.0);
+    }
+    // The hinges in one chunk per worker, of about equal work (Σ m² over their pairs).
+    let work: Vec<usize> = partners
+        .iter()
+        .map(|p| p.iter().map(|(_, l)| l.len() * l.len()).sum())
+        .collect();
     let total: usize = work.iter().sum();
     let chunks = rayon::current_num_threads().max(1);
     let mut bounds = vec![0usize];
@@ -111,49 +127,63 @@ pub(super) fn sparse_composition_levels(
             bounds.push(i + 1);
         }
     }
-    bounds.push(lists.len());
-    // A target {a, b, d} is known exactly when d is a third of the pair {a, b}: for each
-    // source a, the thirds of {a, b} and {a, w} are walked beside the ascending d.
-    let empty: Vec<(usize, f64)> = Vec::new();
-    let thirds = |x: usize, y: usize| pairs.get(&[x.min(y), x.max(y)]).unwrap_or(&empty);
-    let parts: Vec<FxHashMap<Tri, f64>> = bounds
+    bounds.push(n);
+    let parts: Vec<Vec<(Tri, f64)>> = bounds
         .windows(2)
         .collect::<Vec<_>>()
         .par_iter()
         .map(|r| {
-            let mut out: FxHashMap<Tri, f64> = FxHashMap::default();
-            for &(&[b, w], list) in &lists[r[0]..r[1]] {
-                for (x, &(a, l1)) in list.iter().enumerate() {
-                    let (on_ab, on_aw) = (thirds(a, b), thirds(a, w));
-                    let (mut i, mut j) = (0usize, 0usize);
-                    for &(d, l2) in &list[x + 1..] {
-                        while i < on_ab.len() && on_ab[i].0 < d {
-                            i += 1;
-                        }
-                        while j < on_aw.len() && on_aw[j].0 < d {
-                            j += 1;
-                        }
-                        let v = f * (l1 + l2) / 2.0;
-                        if !(i < on_ab.len() && on_ab[i].0 == d) {
-                            keep_max(&mut out, sort3(a, b, d), v);
-                        }
-                        if !(j < on_aw.len() && on_aw[j].0 == d) {
-                            keep_max(&mut out, sort3(a, w, d), v);
+            let mut out: Vec<(Tri, f64)> = Vec::new();
+            let mut best = vec![f64::NEG_INFINITY; n];
+            let mut known = vec![false; n];
+            let mut thirds_with_b: Vec<&Thirds> = vec![&[]; n];
+            let mut touched: Vec<usize> = Vec::new();
+            for (b, around) in partners.iter().enumerate().take(r[1]).skip(r[0]) {
+                for &(x, list) in around {
+                    thirds_with_b[x] = list;
+                }
+                for &(a, on_ab) in around {
+                    for &(t, _) in on_ab {
+                        known[t] = true;
+                    }
+                    for &(w, l1) in on_ab {
+                        let on_wb = thirds_with_b[w];
+                        let from = on_wb.partition_point(|e| e.0 <= a);
+                        for &(d, l2) in &on_wb[from..] {
+                            if known[d] {
+                                continue;
+                            }
+                            let v = f * (l1 + l2) / 2.0;
+                            if best[d] == f64::NEG_INFINITY {
+                                touched.push(d);
+                            }
+                            if v > best[d] {
+                                best[d] = v;
+                            }
                         }
                     }
+                    for &d in &touched {
+                        out.push((sort3(a, b, d), best[d]));
+                        best[d] = f64::NEG_INFINITY;
+                    }
+                    touched.clear();
+                    for &(t, _) in on_ab {
+                        known[t] = false;
+                    }
+                }
+                for &(x, _) in around {
+                    thirds_with_b[x] = &[];
                 }
             }
             out
         })
         .collect();
-    let mut parts = parts.into_iter();
-    let mut out = parts.next().unwrap_or_default();
-    for mut y in parts {
-        if out.len() < y.len() {
-            std::mem::swap(&mut out, &mut y);
-        }
-        for (t, v) in y {
-            keep_max(&mut out, t, v);
+    let mut out: FxHashMap<Tri, f64> = FxHashMap::default();
+    out.reserve(parts.iter().map(Vec::len).sum::<usize>() / 2);
+    for (t, v) in parts.into_iter().flatten() {
+        let e = out.entry(t).or_insert(0.0);
+        if v > *e {
+            *e = v;
         }
     }
     out
