@@ -186,9 +186,12 @@ impl<'a> GainContext<'a> {
     /// third landmark a, the known thirds d on the pair whose composition targets
     /// {a, b, d} / {a, w, d} are not known, with their present composition levels. In a
     /// well-observed map most targets of two known triplets are known themselves; the
-    /// composed gain of a candidate then visits only the open ones. Built once per batch
+    /// composed gain of a candidate then visits only the open ones. A target {a, b, d} is
+    /// known exactly when d is a third of the pair (a, b), so the known ones are found by
+    /// walking the thirds of (a, b) and (a, w) beside the ascending d. Built once per batch
     /// for the pairs the candidates touch, in parallel (the result is in key order,
-    /// independent of the thread count). O(P·m) lookups for P distinct (pair, third) keys.
+    /// independent of the thread count). O(P·m) for P distinct (pair, third) keys and m
+    /// known triplets per pair.
     pub(super) fn open_lists<'c>(&self, changed: impl Iterator<Item = &'c Tri>) -> OpenLists {
         use rayon::prelude::*;
         // Distinct keys, packed as (b, w, a) for a cheap sort.
@@ -198,33 +201,57 @@ impl<'a> GainContext<'a> {
             .collect();
         packed.par_sort_unstable();
         packed.dedup();
-        // Built in key order (an indexed parallel collect keeps it), so the lists are
-        // looked up by binary search instead of being inserted into a map one by one.
+        let empty: Vec<(usize, f64)> = Vec::new();
+        let thirds = |x: usize, y: usize| self.pairs.get(&[x.min(y), x.max(y)]).unwrap_or(&empty);
+        let now = |target: Tri| self.composed.get(&target).copied().unwrap_or(0.0);
         let lists: Vec<(u128, Vec<OpenSource>)> = packed
             .par_iter()
             .filter_map(|&k| {
                 let ([b, w], a) = unpack_pair_third(k);
                 let list = self.pairs.get(&[b, w])?;
+                let (on_ab, on_aw) = (thirds(a, b), thirds(a, w));
+                let (mut i, mut j) = (0usize, 0usize);
                 let mut open = Vec::new();
                 for &(d, level) in list {
                     if d == a {
                         continue;
                     }
-                    let mut targets = [None, None];
-                    for (slot, target) in targets.iter_mut().zip([sort3(a, b, d), sort3(a, w, d)]) {
-                        if !self.levels.contains_key(&target) {
-                            let now = self.composed.get(&target).copied().unwrap_or(0.0);
-                            *slot = Some((target, now));
+                    while i < on_ab.len() && on_ab[i].0 < d {
+                        i += 1;
+                    }
+                    while j < on_aw.len() && on_aw[j].0 < d {
+                        j += 1;
+                    }
+                    let known_abd = i < on_ab.len() && on_ab[i].0 == d;
+                    let known_awd = j < on_aw.len() && on_aw[j].0 == d;
+                    if known_abd && known_awd {
+                        continue;
+                    }
+                    let level_of = |known: bool, x: usize| {
+                        if known {
+                            f64::INFINITY
+                        } else {
+                            now(sort3(a, x, d))
                         }
-                    }
-                    if targets.iter().any(Option::is_some) {
-                        open.push(OpenSource { d, level, targets });
-                    }
+                    };
+                    open.push(OpenSource {
+                        d: d as u32,
+                        level,
+                        now: [level_of(known_abd, b), level_of(known_awd, w)],
+                    });
                 }
                 (!open.is_empty()).then_some((k, open))
             })
             .collect();
-        OpenLists { lists }
+        let mut index: FxHashMap<u128, (u32, u32)> = FxHashMap::default();
+        index.reserve(lists.len());
+        let mut sources: Vec<OpenSource> =
+            Vec::with_capacity(lists.iter().map(|l| l.1.len()).sum());
+        for (k, list) in lists {
+            index.insert(k, (sources.len() as u32, list.len() as u32));
+            sources.extend(list);
+        }
+        OpenLists { index, sources }
     }
 
     /// Present level of a triplet (0 when unknown).
@@ -604,12 +631,24 @@ impl<'a> GainContext<'a> {
                 // Sources on the pair (b, w): the known ones (at their new level if they
                 // changed), from the open-target lists (the others reach only known
                 // targets, which gain nothing), and the changed ones that were not known.
-                for o in open.get(&([b, w], a)).map(Vec::as_slice).unwrap_or(&[]) {
-                    let l2 = changed_at(&sort3(b, w, o.d)).unwrap_or(o.level);
+                // b, w and a are landmarks of a changed triplet; a source {b, w, d} or a
+                // target {a, b, d} / {a, w, d} can be changed only when d is one too.
+                for o in open.get(&([b, w], a)) {
+                    let d = o.d as usize;
+                    let d_local = local.get(d).is_some_and(|&x| x != NONE);
+                    let l2 = if d_local {
+                        changed_at(&sort3(b, w, d)).unwrap_or(o.level)
+                    } else {
+                        o.level
+                    };
                     let v = f * (l1 + l2) / 2.0;
-                    for &(target, now) in o.targets.iter().flatten() {
-                        if v > now && !is_changed(&target) {
-                            raise(target, v, now);
+                    for (x, now) in [b, w].into_iter().zip(o.now) {
+                        // A known target has `now` = ∞ and is never raised.
+                        if v > now {
+                            let target = sort3(a, x, d);
+                            if !(d_local && is_changed(&target)) {
+                                raise(target, v, now);
+                            }
                         }
                     }
                 }
@@ -671,32 +710,35 @@ pub(super) struct SeenTriplet {
 /// A landmark pair (b, w) and the third landmark a of a triplet on it.
 type PairThird = ([usize; 2], usize);
 
-/// The open-target lists of a batch ([`GainContext::open_lists`]): by (pair, third) key,
-/// packed ([`pack_tri`] of `[b, w, a]`) and ascending.
+/// The open-target lists of a batch ([`GainContext::open_lists`]): the sources of every
+/// (pair, third) key, one run of a flat array each, found by the packed key
+/// ([`pack_tri`] of `[b, w, a]`).
 pub(super) struct OpenLists {
-    lists: Vec<(u128, Vec<OpenSource>)>,
+    index: FxHashMap<u128, (u32, u32)>,
+    sources: Vec<OpenSource>,
 }
 
 impl OpenLists {
-    /// The open sources of the pair (b, w) for the third landmark a. O(log P).
-    pub(super) fn get(&self, key: &PairThird) -> Option<&Vec<OpenSource>> {
+    /// The open sources of the pair (b, w) for the third landmark a (empty when there
+    /// are none). O(1) expected.
+    pub(super) fn get(&self, key: &PairThird) -> &[OpenSource] {
         let ([b, w], a) = *key;
-        let k = pack_tri([b, w, a]);
-        self.lists
-            .binary_search_by_key(&k, |e| e.0)
-            .ok()
-            .map(|i| &self.lists[i].1)
+        match self.index.get(&pack_tri([b, w, a])) {
+            Some(&(at, len)) => &self.sources[at as usize..(at + len) as usize],
+            None => &[],
+        }
     }
 }
 
-/// A known source of an open composition target (see [`GainContext::open_lists`]): the third
-/// landmark d, the present level of {b, w, d}, and the open targets {a, b, d} / {a, w, d}
-/// with their present composition level.
+/// A known source {b, w, d} of an open composition target (see
+/// [`GainContext::open_lists`]): the third landmark d, the present level of {b, w, d},
+/// and the present composition levels of the targets {a, b, d} and {a, w, d}, ∞ for a
+/// known target (which gains nothing).
 #[derive(Debug, Clone, Copy)]
 pub(super) struct OpenSource {
-    d: usize,
+    d: u32,
     level: f64,
-    targets: [Option<(Tri, f64)>; 2],
+    now: [f64; 2],
 }
 
 /// A present surrogate borrowed from the cache or computed for one use.
