@@ -72,26 +72,40 @@ impl Grid {
         self.cells.iter().flatten().copied()
     }
 
-    /// The `k` nearest ids to `p` (excluding `skip`), nearest first; ties by id.
+    /// The `k` nearest ids to `p` (excluding `skip`), nearest first; ties by id. An id
+    /// whose squared distance clearly exceeds the k-th's (beyond rounding) is passed over
+    /// without its square root or insertion; the others are ranked by the distance as
+    /// before, so the result is the same.
     pub(super) fn knn(
         &self,
         p: Point,
         k: usize,
-        pos: &dyn Fn(u32) -> Point,
+        pos: &impl Fn(u32) -> Point,
         skip: Option<u32>,
     ) -> Vec<(f64, u32)> {
         let mut best: Vec<(f64, u32)> = Vec::with_capacity(k + 1);
-        let consider = |id: u32, best: &mut Vec<(f64, u32)>| {
+        // The k-th distance squared, widened by a margin far above the rounding of a
+        // square and a square root (so a pass-over is never a tie or a nearer point).
+        let mut bound = f64::INFINITY;
+        let mut consider = |id: u32, best: &mut Vec<(f64, u32)>| {
             if Some(id) == skip {
                 return;
             }
-            let d = (pos(id) - p).norm();
+            let d2 = (pos(id) - p).norm_squared();
+            if d2 > bound {
+                return;
+            }
+            let d = d2.sqrt();
             if best.len() == k && cmp_pair(&(d, id), &best[k - 1]) != Ordering::Less {
                 return;
             }
             let at = best.partition_point(|e| cmp_pair(e, &(d, id)) == Ordering::Less);
             best.insert(at, (d, id));
             best.truncate(k);
+            if best.len() == k {
+                let kd = best[k - 1].0;
+                bound = kd * kd * (1.0 + 1e-9);
+            }
         };
         if k == 0 {
             return best;
@@ -135,7 +149,7 @@ impl Grid {
         &self,
         p: Point,
         radius: f64,
-        pos: &dyn Fn(u32) -> Point,
+        pos: &impl Fn(u32) -> Point,
         skip: Option<u32>,
     ) -> Vec<(f64, u32)> {
         let (ax, ay) = self.coords(Point::new(p.x - radius, p.y - radius));
@@ -161,4 +175,63 @@ impl Grid {
 
 pub(super) fn cmp_pair(a: &(f64, u32), b: &(f64, u32)) -> Ordering {
     a.0.total_cmp(&b.0).then(a.1.cmp(&b.1))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::rngs::ChaCha8Rng;
+    use rand::{RngExt, SeedableRng};
+
+    /// The k nearest by sorting every id (the reference).
+    fn brute(pts: &[Point], p: Point, k: usize, skip: Option<u32>) -> Vec<(f64, u32)> {
+        let mut all: Vec<(f64, u32)> = (0..pts.len() as u32)
+            .filter(|&i| Some(i) != skip)
+            .map(|i| ((pts[i as usize] - p).norm(), i))
+            .collect();
+        all.sort_by(cmp_pair);
+        all.truncate(k);
+        all
+    }
+
+    #[test]
+    fn knn_equals_the_sorted_reference_with_ties_and_outside_queries() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for round in 0..40 {
+            let n = rng.random_range(1..300usize);
+            let mut g = Grid::new([0.0, 0.0, 10.0, 6.0], n);
+            // Half the rounds on a coarse lattice, so that many distances tie.
+            let pts: Vec<Point> = (0..n)
+                .map(|_| {
+                    if round % 2 == 0 {
+                        Point::new(
+                            rng.random_range(0..=20) as f64 * 0.5,
+                            rng.random_range(0..=12) as f64 * 0.5,
+                        )
+                    } else {
+                        Point::new(rng.random_range(0.0..10.0), rng.random_range(0.0..6.0))
+                    }
+                })
+                .collect();
+            for (i, q) in pts.iter().enumerate() {
+                g.insert(i as u32, *q);
+            }
+            let pos = |i: u32| pts[i as usize];
+            for _ in 0..30 {
+                let p = if rng.random_range(0..4) == 0 {
+                    Point::new(rng.random_range(-5.0..15.0), rng.random_range(-5.0..11.0))
+                } else if round % 2 == 0 {
+                    Point::new(
+                        rng.random_range(0..=20) as f64 * 0.5,
+                        rng.random_range(0..=12) as f64 * 0.5,
+                    )
+                } else {
+                    Point::new(rng.random_range(0.0..10.0), rng.random_range(0.0..6.0))
+                };
+                let k = rng.random_range(0..20usize);
+                let skip = (rng.random_range(0..3) == 0).then(|| rng.random_range(0..n as u32));
+                assert_eq!(g.knn(p, k, &pos, skip), brute(&pts, p, k, skip));
+            }
+        }
+    }
 }
