@@ -201,8 +201,7 @@ impl<'a> GainContext<'a> {
             .collect();
         packed.par_sort_unstable();
         packed.dedup();
-        let empty: Vec<(usize, f64)> = Vec::new();
-        let thirds = |x: usize, y: usize| self.pairs.get(&[x.min(y), x.max(y)]).unwrap_or(&empty);
+        let thirds = |x: usize, y: usize| self.thirds(x, y);
         let now = |target: Tri| self.composed.get(&target).copied().unwrap_or(0.0);
         let lists: Vec<(u128, Vec<OpenSource>)> = packed
             .par_iter()
@@ -252,6 +251,15 @@ impl<'a> GainContext<'a> {
             sources.extend(list);
         }
         OpenLists { index, sources }
+    }
+
+    /// The known thirds of the pair {x, y} with their levels, sorted by the third (empty
+    /// when none). O(1) expected.
+    fn thirds(&self, x: usize, y: usize) -> &[(usize, f64)] {
+        self.pairs
+            .get(&[x.min(y), x.max(y)])
+            .map(Vec::as_slice)
+            .unwrap_or(&[])
     }
 
     /// Present level of a triplet (0 when unknown).
@@ -653,14 +661,20 @@ impl<'a> GainContext<'a> {
                     }
                 }
                 let new = fresh.get(&[b, w]).map(Vec::as_slice).unwrap_or(&[]);
+                if new.is_empty() {
+                    continue;
+                }
+                // A target {a, x, d} is known exactly when d is a third of the pair (a, x).
+                let on = [self.thirds(a, b), self.thirds(a, w)];
                 for &(d, l_old) in new {
                     if d == a {
                         continue;
                     }
                     let l2 = changed_at(&sort3(b, w, d)).unwrap_or(l_old);
                     let v = f * (l1 + l2) / 2.0;
-                    for target in [sort3(a, b, d), sort3(a, w, d)] {
-                        if self.levels.contains_key(&target) || is_changed(&target) {
+                    for (x, on_ax) in [b, w].into_iter().zip(on) {
+                        let target = sort3(a, x, d);
+                        if on_ax.binary_search_by_key(&d, |e| e.0).is_ok() || is_changed(&target) {
                             continue;
                         }
                         let now = self.composed.get(&target).copied().unwrap_or(0.0);
