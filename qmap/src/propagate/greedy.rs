@@ -56,6 +56,21 @@ trait Pass {
     /// Commit the popped candidate of `slot` (score bits `bits`) to variable `v`, still
     /// unfinished in `done`; `false` skips it (the variable stays unfinished).
     fn commit(&mut self, model: &Model, v: usize, slot: usize, bits: u64, done: &[bool]) -> bool;
+
+    /// The first candidates: every factor scored in index order ([`push_factor`] each).
+    fn push_all(
+        &mut self,
+        model: &Model,
+        done: &[bool],
+        slot_score: &mut [u64],
+        heap: &mut BinaryHeap<u128>,
+    ) where
+        Self: Sized,
+    {
+        for f in 0..model.factors.len() {
+            push_factor(model, self, f, done, slot_score, heap);
+        }
+    }
 }
 
 /// Re-score every unfinished variable of factor `f` (nothing when none of its variables
@@ -103,9 +118,7 @@ fn best_first(
     let (off, adj) = model.adjacency();
     let mut slot_score = vec![NO_SCORE; model.factors.len() * 3];
     let mut heap: BinaryHeap<u128> = BinaryHeap::new();
-    for f in 0..model.factors.len() {
-        push_factor(model, pass, f, done, &mut slot_score, &mut heap);
-    }
+    pass.push_all(model, done, &mut slot_score, &mut heap);
     let mut order = Vec::new();
     while let Some(key) = heap.pop() {
         let (bits, v, slot) = cand_unpack(key);
@@ -126,39 +139,145 @@ fn best_first(
 
 /// The greedy pass on distributions: a candidate is the normalised message of the factor
 /// from its finished variables' marginals (unfinished ones uniform), scored by its ISC.
+///
+/// A candidate computed from two finished inputs (the dense `O(n³)` message) is kept in
+/// `kept` until its slot is scored again, so that committing it copies it instead of
+/// computing it a second time. The copy is the same message: a slot's inputs are
+/// finished marginals, which never change, and a new finished input re-scores the slot.
 struct Greedy {
     marg: Vec<Vec<f64>>,
     buf: Vec<f64>,
+    /// Per slot `factor·3 + position`, the offset in `kept` of its latest two-input
+    /// candidate (`NOT_KEPT` when its latest candidate was not kept).
+    kept_at: Vec<u32>,
+    kept: Vec<f64>,
 }
+
+/// A slot whose latest candidate is not in `Greedy::kept`.
+const NOT_KEPT: u32 = u32::MAX;
 
 impl Greedy {
     /// Evaluate the candidate of `(f, pos)` into `buf`; its ISC, or `None` when the
-    /// message is zero.
-    fn eval(&mut self, model: &Model, f: usize, pos: usize, done: &[bool]) -> Option<f64> {
-        let fac = &model.factors[f];
-        let pot = &model.potentials[fac.potential as usize];
-        let mut inputs: [Option<&[f64]>; 3] = [None, None, None];
-        for (q, &v) in fac.vars().iter().enumerate() {
-            if q != pos && done[v as usize] {
-                inputs[q] = Some(&self.marg[v as usize]);
-            }
-        }
-        pot.message_unchecked(&inputs[..fac.arity as usize], pos, &mut self.buf);
-        if normalize(&mut self.buf) > 0.0 {
-            Some(isc_of(&self.buf))
-        } else {
-            None
+    /// message is zero. Also returns the number of finished inputs it used.
+    fn eval(&mut self, model: &Model, f: usize, pos: usize, done: &[bool]) -> (Option<f64>, usize) {
+        greedy_candidate(&self.marg, model, f, pos, done, &mut self.buf)
+    }
+}
+
+/// The greedy candidate of `(f, pos)` from the marginals `marg` into `buf` (see
+/// [`Greedy`]): its ISC (`None` when the message is zero) and the number of finished
+/// inputs it used. `O(n³)` with two finished inputs, `O(n²)` with one.
+fn greedy_candidate(
+    marg: &[Vec<f64>],
+    model: &Model,
+    f: usize,
+    pos: usize,
+    done: &[bool],
+    buf: &mut [f64],
+) -> (Option<f64>, usize) {
+    let fac = &model.factors[f];
+    let pot = &model.potentials[fac.potential as usize];
+    let mut inputs: [Option<&[f64]>; 3] = [None, None, None];
+    let mut known = 0;
+    for (q, &v) in fac.vars().iter().enumerate() {
+        if q != pos && done[v as usize] {
+            inputs[q] = Some(&marg[v as usize]);
+            known += 1;
         }
     }
+    pot.message_unchecked(&inputs[..fac.arity as usize], pos, buf);
+    let isc = (normalize(buf) > 0.0).then(|| isc_of(buf));
+    (isc, known)
 }
 
 impl Pass for Greedy {
     fn score(&mut self, model: &Model, f: usize, pos: usize, done: &[bool]) -> Option<f64> {
-        self.eval(model, f, pos, done)
+        let (isc, known) = self.eval(model, f, pos, done);
+        let slot = f * 3 + pos;
+        self.kept_at[slot] = NOT_KEPT;
+        if isc.is_some() && known >= 2 && self.kept.len() + self.buf.len() < NOT_KEPT as usize {
+            self.kept_at[slot] = self.kept.len() as u32;
+            self.kept.extend_from_slice(&self.buf);
+        }
+        isc
+    }
+
+    /// The first candidates are independent of each other (they read only the finished
+    /// variables' marginals), so they are computed in parallel, in chunks of factors, and
+    /// then pushed and kept in factor order: the same queue and kept messages as the
+    /// sequential loop, for any thread count.
+    fn push_all(
+        &mut self,
+        model: &Model,
+        done: &[bool],
+        slot_score: &mut [u64],
+        heap: &mut BinaryHeap<u128>,
+    ) {
+        use rayon::prelude::*;
+        const CHUNK: usize = 256;
+        let n = self.buf.len();
+        let marg = &self.marg;
+        // Per chunk: (slot, variable, score) of every candidate, and the kept messages in
+        // the same order.
+        type Scored = (Vec<(u32, u32, Option<f64>, bool)>, Vec<f64>);
+        let parts: Vec<Scored> = (0..model.factors.len().div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let mut buf = vec![0.0; n];
+                let mut out = Vec::new();
+                let mut msgs = Vec::new();
+                for f in c * CHUNK..((c + 1) * CHUNK).min(model.factors.len()) {
+                    let vars = model.factors[f].vars();
+                    if !vars.iter().any(|&v| done[v as usize]) {
+                        continue;
+                    }
+                    for (pos, &v) in vars.iter().enumerate() {
+                        if done[v as usize] {
+                            continue;
+                        }
+                        let (isc, known) = greedy_candidate(marg, model, f, pos, done, &mut buf);
+                        let keep = isc.is_some() && known >= 2;
+                        if keep {
+                            msgs.extend_from_slice(&buf);
+                        }
+                        out.push(((f * 3 + pos) as u32, v, isc, keep));
+                    }
+                }
+                (out, msgs)
+            })
+            .collect();
+        for (out, msgs) in parts {
+            let mut at = 0;
+            for (slot, v, isc, keep) in out {
+                let slot = slot as usize;
+                self.kept_at[slot] = NOT_KEPT;
+                match isc {
+                    Some(score) => {
+                        let key = cand_key(score, v, slot as u32);
+                        slot_score[slot] = cand_unpack(key).0;
+                        heap.push(key);
+                        if keep && self.kept.len() + n < NOT_KEPT as usize {
+                            self.kept_at[slot] = self.kept.len() as u32;
+                            self.kept.extend_from_slice(&msgs[at..at + n]);
+                        }
+                    }
+                    None => slot_score[slot] = NO_SCORE,
+                }
+                if keep {
+                    at += n;
+                }
+            }
+        }
     }
 
     fn commit(&mut self, model: &Model, v: usize, slot: usize, _bits: u64, done: &[bool]) -> bool {
-        if self.eval(model, slot / 3, slot % 3, done).is_none() {
+        let at = self.kept_at[slot];
+        if at != NOT_KEPT {
+            let at = at as usize;
+            self.marg[v].copy_from_slice(&self.kept[at..at + self.buf.len()]);
+            return true;
+        }
+        if self.eval(model, slot / 3, slot % 3, done).0.is_none() {
             return false;
         }
         self.marg[v].copy_from_slice(&self.buf);
@@ -185,6 +304,8 @@ pub fn greedy(model: &Model) -> Result<Marginals, QmapError> {
     let mut pass = Greedy {
         marg,
         buf: vec![0.0; n],
+        kept_at: vec![NOT_KEPT; model.factors.len() * 3],
+        kept: Vec::new(),
     };
     let order = best_first(model, &mut pass, &mut done)?;
     Ok(Marginals {
