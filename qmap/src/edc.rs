@@ -119,7 +119,7 @@ impl State {
 /// comparison false, which yields some state without panicking; call [`try_classify_frame`]
 /// to reject non-finite input instead. The five comparisons (left of A→B, within the
 /// unit distance of A and of B, and the band of y) index a 32-entry table built from the
-/// rules by [`state_of_tests`], so the hot samplers classify without branches. O(1).
+/// rules, so the hot samplers classify without branches. O(1).
 pub fn classify_frame(x: f64, y: f64) -> State {
     let dy = y - 1.0;
     let band = usize::from(y >= 0.0) + usize::from(y >= 0.5) + usize::from(y >= 1.0);

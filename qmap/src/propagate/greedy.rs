@@ -73,6 +73,21 @@ trait Pass {
     }
 }
 
+/// The positions and variables of factor `f` that take a candidate: its unfinished
+/// variables, when at least one of its variables is finished (else none). O(arity).
+fn open_slots<'m>(
+    model: &'m Model,
+    f: usize,
+    done: &'m [bool],
+) -> impl Iterator<Item = (usize, u32)> + 'm {
+    let vars = model.factors[f].vars();
+    let any = vars.iter().any(|&v| done[v as usize]);
+    vars.iter()
+        .enumerate()
+        .filter(move |&(_, &v)| any && !done[v as usize])
+        .map(|(pos, &v)| (pos, v))
+}
+
 /// Re-score every unfinished variable of factor `f` (nothing when none of its variables
 /// is finished).
 fn push_factor(
@@ -83,14 +98,7 @@ fn push_factor(
     slot_score: &mut [u64],
     heap: &mut BinaryHeap<u128>,
 ) {
-    let vars = model.factors[f].vars();
-    if !vars.iter().any(|&v| done[v as usize]) {
-        return;
-    }
-    for (pos, &v) in vars.iter().enumerate() {
-        if done[v as usize] {
-            continue;
-        }
+    for (pos, v) in open_slots(model, f, done) {
         let slot = f * 3 + pos;
         match pass.score(model, f, pos, done) {
             Some(score) => {
@@ -227,14 +235,7 @@ impl Pass for Greedy {
                 let mut out = Vec::new();
                 let mut msgs = Vec::new();
                 for f in c * CHUNK..((c + 1) * CHUNK).min(model.factors.len()) {
-                    let vars = model.factors[f].vars();
-                    if !vars.iter().any(|&v| done[v as usize]) {
-                        continue;
-                    }
-                    for (pos, &v) in vars.iter().enumerate() {
-                        if done[v as usize] {
-                            continue;
-                        }
+                    for (pos, v) in open_slots(model, f, done) {
                         let (isc, known) = greedy_candidate(marg, model, f, pos, done, &mut buf);
                         let keep = isc.is_some() && known >= 2;
                         if keep {
