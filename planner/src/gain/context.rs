@@ -201,14 +201,13 @@ impl<'a> GainContext<'a> {
             .collect();
         packed.par_sort_unstable();
         packed.dedup();
-        let thirds = |x: usize, y: usize| self.thirds(x, y);
         let now = |target: Tri| self.composed.get(&target).copied().unwrap_or(0.0);
         let lists: Vec<(u128, Vec<OpenSource>)> = packed
             .par_iter()
             .filter_map(|&k| {
                 let ([b, w], a) = unpack_pair_third(k);
                 let list = self.pairs.get(&[b, w])?;
-                let (on_ab, on_aw) = (thirds(a, b), thirds(a, w));
+                let (on_ab, on_aw) = (self.thirds(a, b), self.thirds(a, w));
                 let (mut i, mut j) = (0usize, 0usize);
                 let mut open = Vec::new();
                 for &(d, level) in list {

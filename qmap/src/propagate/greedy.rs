@@ -99,15 +99,27 @@ fn push_factor(
     heap: &mut BinaryHeap<u128>,
 ) {
     for (pos, v) in open_slots(model, f, done) {
-        let slot = f * 3 + pos;
-        match pass.score(model, f, pos, done) {
-            Some(score) => {
-                let key = cand_key(score, v, slot as u32);
-                slot_score[slot] = cand_unpack(key).0;
-                heap.push(key);
-            }
-            None => slot_score[slot] = NO_SCORE,
+        let score = pass.score(model, f, pos, done);
+        queue_candidate(f * 3 + pos, v, score, slot_score, heap);
+    }
+}
+
+/// Queue the candidate of `slot` for variable `v` (its score, `None` when it proposes
+/// nothing): the slot remembers the score and the heap gets its key. O(log heap).
+fn queue_candidate(
+    slot: usize,
+    v: u32,
+    score: Option<f64>,
+    slot_score: &mut [u64],
+    heap: &mut BinaryHeap<u128>,
+) {
+    match score {
+        Some(score) => {
+            let key = cand_key(score, v, slot as u32);
+            slot_score[slot] = cand_unpack(key).0;
+            heap.push(key);
         }
+        None => slot_score[slot] = NO_SCORE,
     }
 }
 
@@ -148,21 +160,46 @@ fn best_first(
 /// The greedy pass on distributions: a candidate is the normalised message of the factor
 /// from its finished variables' marginals (unfinished ones uniform), scored by its ISC.
 ///
-/// A candidate computed from two finished inputs (the dense `O(n³)` message) is kept in
-/// `kept` until its slot is scored again, so that committing it copies it instead of
+/// A candidate computed from two finished inputs (the dense `O(n³)` message) is kept
+/// ([`Kept`]) until its slot is scored again, so that committing it copies it instead of
 /// computing it a second time. The copy is the same message: a slot's inputs are
 /// finished marginals, which never change, and a new finished input re-scores the slot.
 struct Greedy {
     marg: Vec<Vec<f64>>,
     buf: Vec<f64>,
-    /// Per slot `factor·3 + position`, the offset in `kept` of its latest two-input
-    /// candidate (`NOT_KEPT` when its latest candidate was not kept).
-    kept_at: Vec<u32>,
-    kept: Vec<f64>,
+    kept: Kept,
 }
 
-/// A slot whose latest candidate is not in `Greedy::kept`.
+/// The kept candidate messages of [`Greedy`], one after another.
+struct Kept {
+    /// Per slot `factor·3 + position`, the offset in `msgs` of its latest candidate
+    /// (`NOT_KEPT` when its latest candidate was not kept).
+    at: Vec<u32>,
+    msgs: Vec<f64>,
+}
+
+/// A slot whose latest candidate is not kept.
 const NOT_KEPT: u32 = u32::MAX;
+
+impl Kept {
+    /// Record the latest candidate of `slot`: its message when it is kept, else nothing
+    /// (also when the offsets would no longer fit in u32). O(n).
+    fn record(&mut self, slot: usize, message: Option<&[f64]>) {
+        self.at[slot] = NOT_KEPT;
+        if let Some(m) = message
+            && self.msgs.len() + m.len() < NOT_KEPT as usize
+        {
+            self.at[slot] = self.msgs.len() as u32;
+            self.msgs.extend_from_slice(m);
+        }
+    }
+
+    /// The kept message of `slot` (`n` states), if its latest candidate was kept.
+    fn get(&self, slot: usize, n: usize) -> Option<&[f64]> {
+        let at = self.at[slot];
+        (at != NOT_KEPT).then(|| &self.msgs[at as usize..at as usize + n])
+    }
+}
 
 impl Greedy {
     /// Evaluate the candidate of `(f, pos)` into `buf`; its ISC, or `None` when the
@@ -170,6 +207,12 @@ impl Greedy {
     fn eval(&mut self, model: &Model, f: usize, pos: usize, done: &[bool]) -> (Option<f64>, usize) {
         greedy_candidate(&self.marg, model, f, pos, done, &mut self.buf)
     }
+}
+
+/// Whether a candidate message is kept for its commit: a non-zero one from two finished
+/// inputs (the dense message; one from a single input is cheap to compute again).
+fn worth_keeping(isc: Option<f64>, known: usize) -> bool {
+    isc.is_some() && known >= 2
 }
 
 /// The greedy candidate of `(f, pos)` from the marginals `marg` into `buf` (see
@@ -201,12 +244,8 @@ fn greedy_candidate(
 impl Pass for Greedy {
     fn score(&mut self, model: &Model, f: usize, pos: usize, done: &[bool]) -> Option<f64> {
         let (isc, known) = self.eval(model, f, pos, done);
-        let slot = f * 3 + pos;
-        self.kept_at[slot] = NOT_KEPT;
-        if isc.is_some() && known >= 2 && self.kept.len() + self.buf.len() < NOT_KEPT as usize {
-            self.kept_at[slot] = self.kept.len() as u32;
-            self.kept.extend_from_slice(&self.buf);
-        }
+        let kept = worth_keeping(isc, known).then_some(&self.buf[..]);
+        self.kept.record(f * 3 + pos, kept);
         isc
     }
 
@@ -237,7 +276,7 @@ impl Pass for Greedy {
                 for f in c * CHUNK..((c + 1) * CHUNK).min(model.factors.len()) {
                     for (pos, v) in open_slots(model, f, done) {
                         let (isc, known) = greedy_candidate(marg, model, f, pos, done, &mut buf);
-                        let keep = isc.is_some() && known >= 2;
+                        let keep = worth_keeping(isc, known);
                         if keep {
                             msgs.extend_from_slice(&buf);
                         }
@@ -251,19 +290,8 @@ impl Pass for Greedy {
             let mut at = 0;
             for (slot, v, isc, keep) in out {
                 let slot = slot as usize;
-                self.kept_at[slot] = NOT_KEPT;
-                match isc {
-                    Some(score) => {
-                        let key = cand_key(score, v, slot as u32);
-                        slot_score[slot] = cand_unpack(key).0;
-                        heap.push(key);
-                        if keep && self.kept.len() + n < NOT_KEPT as usize {
-                            self.kept_at[slot] = self.kept.len() as u32;
-                            self.kept.extend_from_slice(&msgs[at..at + n]);
-                        }
-                    }
-                    None => slot_score[slot] = NO_SCORE,
-                }
+                queue_candidate(slot, v, isc, slot_score, heap);
+                self.kept.record(slot, keep.then(|| &msgs[at..at + n]));
                 if keep {
                     at += n;
                 }
@@ -272,10 +300,8 @@ impl Pass for Greedy {
     }
 
     fn commit(&mut self, model: &Model, v: usize, slot: usize, _bits: u64, done: &[bool]) -> bool {
-        let at = self.kept_at[slot];
-        if at != NOT_KEPT {
-            let at = at as usize;
-            self.marg[v].copy_from_slice(&self.kept[at..at + self.buf.len()]);
+        if let Some(m) = self.kept.get(slot, self.buf.len()) {
+            self.marg[v].copy_from_slice(m);
             return true;
         }
         if self.eval(model, slot / 3, slot % 3, done).0.is_none() {
@@ -305,8 +331,10 @@ pub fn greedy(model: &Model) -> Result<Marginals, QmapError> {
     let mut pass = Greedy {
         marg,
         buf: vec![0.0; n],
-        kept_at: vec![NOT_KEPT; model.factors.len() * 3],
-        kept: Vec::new(),
+        kept: Kept {
+            at: vec![NOT_KEPT; model.factors.len() * 3],
+            msgs: Vec::new(),
+        },
     };
     let order = best_first(model, &mut pass, &mut done)?;
     Ok(Marginals {
